@@ -39,9 +39,10 @@ import numpy as np
 
 from cemsim.errors import CemsimError
 from cemsim.plant.blocks import SAMPLE_RATE_HZ, thruster_gains_si, zoh_discretize
+from cemsim.structure.exudyn_dynamics import FullModel
 from cemsim.plant.model import report_scale
 
-__all__ = ["DEFAULT_STIFFNESS_DAMPING", "DEFAULT_STEPS_PER_SAMPLE", "SimulationError", "SimulationResult",
+__all__ = ["DEFAULT_STIFFNESS_DAMPING", "DEFAULT_STEPS_PER_SAMPLE", "FullModel", "SimulationError", "SimulationResult",
            "band_limited_forces", "compare", "modal_damping", "si_controller", "simulate_full", "simulate_modal",
            "volts_to_newtons"]
 
@@ -285,7 +286,6 @@ def simulate_full(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, steps_p
     SimulationError
         For bad commands, sample rate, step count, outputs or controller (the message names the argument).
     """
-    from cemsim.structure.exudyn_dynamics import FullModel
 
     rate = _check_rate(sample_rate_hz)
     u = _check_commands(commands)

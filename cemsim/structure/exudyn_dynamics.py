@@ -41,7 +41,7 @@ from cemsim.errors import CemsimError
 from cemsim.structure.exudyn_system import ExudynSystem
 
 __all__ = ["DynamicRun", "FullModel"]
-PRINT_DEBUG = False
+_VERBOSE = False  # exudyn solver output, for debugging
 
 
 @dataclass(frozen=True)
@@ -142,7 +142,7 @@ class FullModel:
         mbs = self.system.mbs
         mbs.Assemble()
         self._reset()
-        _, _, D = mbs.ComputeLinearizedSystem(self._settings(1.0 / 1400.0), useSparseSolver=False)
+        _, _, D = mbs.ComputeLinearizedSystem(self._settings(1.0 / 1400.0))
         D = np.asarray(D, float)
         out = np.zeros((self.ndof, self.ndof))
         out[np.ix_(self.mapping, self.mapping)] = D
@@ -159,7 +159,7 @@ class FullModel:
         ss.timeIntegration.endTime = n_steps * step_size
         ss.timeIntegration.numberOfSteps = int(n_steps)
         ss.timeIntegration.adaptiveStep = False
-        ss.timeIntegration.verboseMode = 2 if PRINT_DEBUG else 0
+        ss.timeIntegration.verboseMode = 2 if _VERBOSE else 0
         ss.timeIntegration.generalizedAlpha.spectralRadius = float(spectral_radius)
         ss.timeIntegration.generalizedAlpha.computeInitialAccelerations = True
         ss.timeIntegration.newton.useModifiedNewton = True
@@ -255,11 +255,11 @@ class FullModel:
         printing = exu.config.printToConsole
         t0 = time.perf_counter()
         try:
-            exu.config.printToConsole = PRINT_DEBUG
+            exu.config.printToConsole = _VERBOSE
             ok = mbs.SolveDynamic(settings)
         except Exception as exc:  # exudyn raises RuntimeError/ValueError from its C++ core
             if "error" in state:
-                raise state["error"]
+                raise state["error"] from exc
             raise CemsimError(f"exudyn's time integration failed: {exc}") from exc
         finally:
             exu.config.printToConsole = printing
