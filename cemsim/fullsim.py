@@ -39,8 +39,8 @@ import numpy as np
 
 from cemsim.errors import CemsimError
 from cemsim.plant.blocks import SAMPLE_RATE_HZ, thruster_gains_si, zoh_discretize
-from cemsim.structure.exudyn_dynamics import FullModel
 from cemsim.plant.model import report_scale
+from cemsim.structure.exudyn_dynamics import FullModel
 
 __all__ = ["DEFAULT_STIFFNESS_DAMPING", "DEFAULT_STEPS_PER_SAMPLE", "FullModel", "SimulationError", "SimulationResult",
            "band_limited_forces", "compare", "modal_damping", "si_controller", "simulate_full", "simulate_modal",
