@@ -50,8 +50,11 @@ __all__ = ["DEFAULT_STIFFNESS_DAMPING", "DEFAULT_STEPS_PER_SAMPLE", "FullModel",
 #: 0.1 % at 1.6 Hz, 0.6 % at 10 Hz, 1.9 % at 30 Hz; the local strut modes far above 30 Hz are overdamped.
 DEFAULT_STIFFNESS_DAMPING = 2e-4
 
-#: Integrator steps per 1/350 s sample (h = 1/2800 s), chosen from the measured convergence
-#: (``examples/fullsim_crosscheck.py``, tests/test_fullsim.py).
+#: Integrator steps per 1/350 s sample (h = 1/2800 s). Measured (``examples/fullsim_crosscheck.py
+#: --measure``, 1 s band-limited random run, relative RMS below 10 Hz against h = 1/11200 s): worst
+#: accelerometer 16.5 / 20.6 / 19.8 / 9.9 / 3.9 % at h = 1/350 / 700 / 1400 / 2800 / 5600 s (medians
+#: 10.4 / 4.9 / 4.0 / 3.1 / 0.65 %), LOS 3.5 / 1.6 / 0.7 / 0.3 / 0.1 %. 1/2800 s is the compromise with
+#: the cost: real-time factor ~0.25 (10 s simulated in ~40 s wall on the shared 2-core machine).
 DEFAULT_STEPS_PER_SAMPLE = 8
 
 N_THRUSTERS = 8

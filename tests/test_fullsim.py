@@ -1,14 +1,17 @@
 """Full exudyn model vs reduced modal model in the time domain (cemsim.fullsim).
 
 Acceptance (relative RMS error of the difference below 10 Hz, 4 s of band-limited random forcing, 1 N RMS
-per thruster, 0-10 Hz): LOS rotations within 2 %, every accelerometer within 15 %. Why these numbers:
-the LOS outputs are dominated by modes well below 30 Hz and agree to < 1 % (measured, see
-examples/fullsim_crosscheck.py); the accelerometers also see the quasi-static part of every mode above
-30 Hz that the reduced model leaves out (the error shrinks as modes are added: 11 % -> 7 % for the worst
-channel from 30 to 120 Hz modes in a 3 s run, and halving the integrator step changes it by < 1 point),
-a broadband error of constant size while the resonant response grows, so its relative value falls with
-the window length. The frequency-domain cross-check (tests/test_crosscheck.py) sees the same truncation
-as its 3 % residual.
+per thruster, 0-10 Hz): LOS rotations within 2 %, every accelerometer within 15 %. Why these numbers
+(measured with examples/fullsim_crosscheck.py --measure, h = 1/2800 s): over 10 s the LOS outputs agree
+to <= 0.7 % and the accelerometers to <= 5.5 % open loop / <= 8.0 % closed loop (LVF 1.1 flown). Two
+errors remain in the accelerometers. (1) Modal truncation: they also see the quasi-static part of the
+modes above 30 Hz that the reduced model leaves out; against the finest full run (1 s, h = 1/11200 s) the
+worst channel goes 10.4 % -> 5.0 % -> 2.9 % with the modes below 30, 60, 120 Hz. (2) The integrator: in
+the same 1 s window h = 1/2800 s is within 9.9 % (worst channel, median 3.1 %) of h = 1/11200 s, and
+1/5600 s within 3.9 %. Both are broadband errors of roughly constant size while the resonant response
+grows, so their relative value falls with the window length (the 1 s numbers are about twice the 10 s
+ones). The frequency-domain cross-check (tests/test_crosscheck.py) sees the same truncation as its 3 %
+residual.
 """
 
 import numpy as np
