@@ -37,6 +37,16 @@ def _positive_float(text):
     return value
 
 
+def _nonnegative_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, not {text}")
+    return value
+
+
 def _add_model(p):
     p.add_argument("--model", default=None, metavar="PATH_OR_NAME",
                    help="model file, or the name of a model in models/ (default: cem_phase2)")
@@ -116,7 +126,8 @@ def _build_parser():
                    help="controller spec in models/controllers/ (h2-a1.4 or h2_a1_4) or a .toml file")
     _add_model(p)
     p.add_argument("--save", default=None, metavar="PATH",
-                   help="write the discrete controller (A, B, C, D, dt, signal names) to this .npz file")
+                   help="write the controller (discrete and continuous, signal names, design plant) to this .npz "
+                        "file, for `cemsim simulate PATH`")
     p.add_argument("--auto-tune", action="store_true",
                    help="H2 only: scale the weight groups z_los, z_u, w_y to minimize J_p (eq. 3.2) subject to "
                         "stability, sigma_min >= 0.5 and roll-off >= 10 dB; report hand- vs auto-tuned")
@@ -128,6 +139,26 @@ def _build_parser():
                    help="thruster command variance limit for --optimize-gains (V^2, default 0.5)")
     p.add_argument("--save-spec", default=None, metavar="PATH",
                    help="with --optimize-gains: write the designed LVF specification (.toml)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("simulate", help="time-domain tests of a controller on the reduced modal model at 350 Hz "
+                                        "(random, dwell, decay, frf/ERA, cpot)")
+    p.add_argument("controller", metavar="NPZ_OR_NAME",
+                   help="a controller saved by `cemsim design NAME --save FILE.npz`, or a controller spec to design")
+    p.add_argument("--test", choices=["random", "dwell", "decay", "frf", "cpot"], default="random",
+                   help="random: 1-10 Hz random thruster test, RMS beside the covariance (Tables 3.2-3.6); dwell: "
+                        "sines with the loop open, loop closed at 10 s (Fig. 3.14); decay: free decay identified by "
+                        "ERA; frf: closed-loop FRF identified by ERA (Table 3.7); cpot: loop gain raised until the "
+                        "response diverges (§3.5)")
+    _add_model(p)
+    p.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+                   help="record length (s; default random 120, dwell 20, decay 20, frf 600, cpot 40)")
+    p.add_argument("--seed", type=int, default=1, metavar="N", help="random generator seed (default 1)")
+    p.add_argument("--gain", type=_nonnegative_float, default=1.0, metavar="K",
+                   help="loop gain multiplier, CPOT (default 1; 0 is the open loop)")
+    p.add_argument("--delay", choices=["sample", "pade"], default="sample",
+                   help="computational delay: an exact one-sample delay (default) or the analysis' Pade filter")
+    p.add_argument("--plot", default=None, metavar="FILE", help="dwell: write the LOS histories to this image")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values")
@@ -451,7 +482,6 @@ def _check_writable(path):
 
 
 def _design(args):
-    import numpy as np
 
     from cemsim.control import build_controller, controller_kind
     from cemsim.control.evaluate import evaluate_controller
@@ -503,14 +533,9 @@ def _design(args):
         controller = build_controller(args.controller, modes)
         result = evaluate_controller(controller, structure, modes=modes)
     if args.save:
-        d = controller.discrete
-        try:
-            np.savez(args.save, A=np.asarray(d.A), B=np.asarray(d.B), C=np.asarray(d.C), D=np.asarray(d.D),
-                     dt=float(d.dt), inputs=np.array(list(d.input_labels)), outputs=np.array(list(d.output_labels)),
-                     name=np.array(controller.name), convention=np.array("u = -C y (negative feedback)"),
-                     input_units=np.array("in/s^2"), output_units=np.array("V"))
-        except OSError as exc:
-            raise CemsimError(f"cannot write {args.save}: {exc}") from None
+        from cemsim.control.saved import save_controller
+
+        save_controller(controller, args.save)
     if args.json:
         out = {**result.as_dict(), **extra}
         if args.save:
@@ -528,7 +553,114 @@ def _design(args):
     return 0
 
 
-_COMMANDS = {"plant": _plant, "design": _design,
+def _simulate(args):
+    from cemsim.control.evaluate import REPORT, evaluation_plant
+    from cemsim.control.saved import controller_from
+    from cemsim.modal import solve_modes
+    from cemsim.openloop import open_loop_rms
+    from cemsim.structure import build_structure
+    from cemsim.timedomain import cpot_test, decay_test, dwell_test, frf_test, random_test
+
+    if args.plot and args.test != "dwell":
+        raise CemsimError("--plot draws the dwell test: give --test dwell")
+    if args.plot:
+        from cemsim.viz.plots import check_image_path
+
+        check_image_path(args.plot)
+    if args.gain != 1.0 and args.test in ("dwell", "cpot"):
+        raise CemsimError(f"--gain does not apply to --test {args.test} (dwell closes the loop at gain 1; cpot scans)")
+    controller = controller_from(args.controller, modes=None)  # a bad file fails before the model is built
+    structure = build_structure(args.model)
+    modes = solve_modes(structure)
+    if controller is None:
+        controller = controller_from(args.controller, modes=modes)
+    plant = evaluation_plant(modes, controller.plant, controller.layout)
+    intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
+    first3 = [plant.omega[[int(m) for m in plant.mode_numbers].index(o["mode"])] / (2 * 3.141592653589793)
+              for o in plant.overrides if o.get("report_mode") in (7, 8, 9)]
+    first3 = sorted(first3)
+    ref = REPORT.get(controller.name.replace("_", "-").split(" ")[0], {})
+    dur = args.duration
+    if args.test == "random":
+        r = random_test(plant, controller, intensity, duration_s=dur or 120.0, gain=args.gain, delay=args.delay,
+                        seed=args.seed)
+        out = r.as_dict()
+        out["report"] = {"measured_closed_loop": ref.get("measured_closed_loop"),
+                         "measured_volts": ref.get("measured_volts")}
+        if args.json:
+            print(json.dumps(out, indent=2))
+            return 0
+        print(f"Random test of {controller.name}: {r.duration_s:g} s record at 350 Hz (after {r.settle_s:g} s), "
+              f"1-10 Hz thruster commands {r.disturbance_rms_volts:.3f} V RMS each, loop gain {r.gain:g}, "
+              f"delay {r.delay}, seed {r.seed}")
+        print(f"{'output':<10} {'simulated':>10} {'covariance':>11} {'sim/cov':>8} {'report meas.':>13}")
+        meas = ref.get("measured_closed_loop") or {}
+        for k, v in r.rms_arcsec.items():
+            p = r.predicted_arcsec[k]
+            print(f"{k + ' (as)':<10} {v:10.2f} {p:11.2f} {v / p:8.3f} {meas.get(k, float('nan')):13.2f}")
+        mv = ref.get("measured_volts") or [float("nan")] * 8
+        for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):
+            print(f"{'u' + str(j + 1) + ' (V)':<10} {v:10.4f} {p:11.4f} {v / p:8.3f} {mv[j]:13.4f}")
+        return 0
+    if args.test == "dwell":
+        r = dwell_test(plant, controller, first3, duration_s=dur or 20.0, delay=args.delay)
+        out = r.as_dict()
+        if args.plot:
+            from cemsim.viz.plots import plot_dwell
+
+            out["plot"] = str(plot_dwell(r, args.plot))
+        if args.json:
+            print(json.dumps(out, indent=2))
+            return 0
+        print(f"Dwell test of {controller.name}: sines at {', '.join(f'{f:.3f}' for f in r.frequencies_hz)} Hz, "
+              f"{r.amplitude_volts:g} V on every thruster for {r.t_excite_s:g} s; loop closed at {r.t_close_s:g} s")
+        print(f"{'output':<8} {'RMS 5 s before (as)':>20} {'after, closed':>14} {'after, open':>12} {'ratio':>7}")
+        for k in r.rms_open_arcsec:
+            a, b = r.rms_closed_arcsec[k], r.rms_open_loop_arcsec[k]
+            print(f"{k:<8} {r.rms_open_arcsec[k]:20.2f} {a:14.2f} {b:12.2f} {a / b:7.3f}")
+        if args.plot:
+            print(f"wrote {out['plot']}")
+        return 0
+    if args.test in ("decay", "frf"):
+        if args.test == "decay":
+            r = decay_test(plant, controller, first3, gain=args.gain, duration_s=dur or 20.0, delay=args.delay)
+            title = (f"Free-decay test of {controller.name} at loop gain {args.gain:g}: ERA (order {r.order}) on "
+                     f"the free response after sines at the first three elastic modes")
+        else:
+            r = frf_test(plant, controller, intensity, gain=args.gain, duration_s=dur or 600.0, delay=args.delay,
+                         seed=args.seed)
+            title = (f"Closed-loop FRF test of {controller.name}: {r.duration_s:g} s random record, H1 FRF "
+                     f"thrusters -> accelerometers, ERA (order {r.order}) on 0-12.5 Hz")
+        out = r.as_dict()
+        table = ref.get("closed_loop_damping_pct") or {}
+        for row in out["modes"]:
+            row["report_table_3_7_pct"] = table.get(str(row["report_mode"]))
+        if args.json:
+            print(json.dumps(out, indent=2))
+            return 0
+        print(title)
+        print(f"{'mode':>4} {'model Hz':>9} {'model %':>8} {'ERA Hz':>8} {'ERA %':>7} {'report %':>9}")
+        for row in out["modes"]:
+            rep = row["report_table_3_7_pct"]
+            print(f"{row['report_mode']:>4} {row['model_hz']:9.3f} {row['model_zeta_pct']:8.2f} {row['era_hz']:8.3f} "
+                  f"{row['era_zeta_pct']:7.2f} {'-' if rep is None else f'{rep:.1f}':>9}")
+        return 0
+    r = cpot_test(plant, controller, intensity, duration_s=dur or 40.0, delay=args.delay, seed=args.seed)
+    out = r.as_dict()
+    out["report_cpot_limit"] = ref.get("cpot_limit")
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"CPOT test of {controller.name}: random 1-10 Hz disturbance, loop gain raised by 0.1")
+    for g, q in zip(r.gains, r.growth):
+        print(f"  gain {g:4.2f}: RMS growth over the record x{q:.3g}")
+    rep = ref.get("cpot_limit")
+    print(f"time-domain instability at gain {r.unstable_gain:g}; eigenvalue limit {r.eigenvalue_limit:.3f}; "
+          f"report {'-' if rep is None else rep}")
+    return 0
+
+
+_COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
              "dampers": _dampers, "plot": _plot}

@@ -95,7 +95,7 @@ def continuous_equivalent_poles(poles, dt):
     poles = np.asarray(poles, dtype=complex)
     if dt is None:
         return poles
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # z = 0 (pure delays) maps to -inf
         return np.log(poles) / dt
 
 

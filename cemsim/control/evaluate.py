@@ -443,6 +443,23 @@ def evaluation_plant(modes, kind="undamped", layout=None):
     return plant_from_modes(modes, identified=True)
 
 
+def loop_modal_damping(A, plant, states, dt=None):
+    """Closed-loop poles of a loop whose first states are ``plant``'s (named ``states``), matched one-to-one to the
+    plant's structural modes by eigenvector energy (:func:`cemsim.analysis.closed_loop_modal_damping`).
+
+    The modal displacement states are scaled by their mode's omega first, so that both coordinates of a mode weigh
+    alike in the eigenvector energy. ``dt``: sample period of a discrete loop (None: continuous).
+    """
+    from cemsim.analysis import closed_loop_modal_damping
+
+    pos = {s: i for i, s in enumerate(states)}
+    all_modal = [[pos[f"xi_{int(m)}"], pos[f"xidot_{int(m)}"]] for m in plant.mode_numbers]
+    T = np.ones(A.shape[0])
+    for k, (i, _) in enumerate(all_modal):
+        T[i] = plant.omega[k]
+    return closed_loop_modal_damping((T[:, None] * A) / T[None, :], plant.omega, modal_states=all_modal, dt=dt)
+
+
 def _report_mode_index(plant):
     """Report (Table 2.1) mode number -> position in the plant's kept modes."""
     pos = {int(m): k for k, m in enumerate(plant.mode_numbers)}
@@ -498,7 +515,6 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
 
     from cemsim.analysis import (
         band_limited_noise_filter,
-        closed_loop_modal_damping,
         covariance_rms,
         modal_frequency_stability,
         plant_margins,
@@ -651,14 +667,7 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     t = time.perf_counter()
     damping, freq_cl, share = {}, {}, {}
     if stable:
-        pos = {s: i for i, s in enumerate(states)}
-        all_modal = [[pos[f"xi_{int(m)}"], pos[f"xidot_{int(m)}"]] for m in plant.mode_numbers]
-        # scale xi by omega so that both coordinates of a mode weigh alike in the eigenvector energy
-        T = np.ones(Acl.shape[0])
-        for k, (i, _) in enumerate(all_modal):
-            T[i] = plant.omega[k]
-        Ascaled = (T[:, None] * Acl) / T[None, :]
-        clm = closed_loop_modal_damping(Ascaled, plant.omega, modal_states=all_modal)
+        clm = loop_modal_damping(Acl, plant, states)
         for m in damping_modes:
             if m not in index:  # not identified in this plant (report mode 23 has no match in cem_phase2)
                 continue

@@ -8,7 +8,7 @@ import numpy as np
 
 from cemsim.structure import load_model
 
-__all__ = ["DEFAULT_PAIRS", "check_image_path", "plot_frf", "plot_model", "plot_sigma"]
+__all__ = ["DEFAULT_PAIRS", "check_image_path", "plot_dwell", "plot_frf", "plot_model", "plot_sigma"]
 
 IN = 0.0254
 
@@ -272,3 +272,30 @@ def plot_sigma(plants, out="sigma.png", f_range=(0.05, 30.0), n=2500):
         ax.legend(fontsize=7)
     fig.tight_layout()
     return _save(plt, fig, out, dpi=120)
+
+
+def plot_dwell(result, out="dwell.png"):
+    """The dwell test's LOS histories (report Figs. 2.27, 3.14, 3.30): OSS #1 x and y, arc-sec, against time.
+
+    Parameters
+    ----------
+    result : cemsim.timedomain.DwellResult
+    out : str or Path
+        Image file.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for ax, col, label in ((axes[0], 0, "OSS #1 x LOS"), (axes[1], 1, "OSS #1 y LOS")):
+        ax.plot(result.t, result.los_open_loop[:, col], color="0.6", lw=0.8, label="loop kept open")
+        ax.plot(result.t, result.los[:, col], color="C0", lw=0.9, label=f"{result.controller}: closed at "
+                                                                        f"{result.t_close_s:g} s")
+        ax.axvspan(0, result.t_excite_s, color="C1", alpha=0.08, lw=0)
+        ax.axvline(result.t_close_s, color="k", ls="--", lw=0.8)
+        ax.set_ylabel(f"{label} (arc-sec)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[0].set_title(f"Dwell test: sines at {', '.join(f'{f:.3g}' for f in result.frequencies_hz)} Hz on all "
+                      f"thrusters (shaded), {result.amplitude_volts:g} V each")
+    axes[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    return _save(plt, fig, out, 120)

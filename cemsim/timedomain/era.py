@@ -1,0 +1,144 @@
+"""Modal identification from test data: frequency responses by spectral estimation, the Eigensystem Realization
+Algorithm (ERA, Juang & Pappa 1985; report §2.2.7, ref. [10]).
+
+The report identified its closed-loop damping (Table 3.7, §3.3.5) by ERA from closed-loop MIMO frequency response
+data. Here: the H1 estimate of the frequency responses from a random test (:func:`h1_frf`, Welch cross spectra of
+scipy), its inverse FFT as the pulse response (Markov parameters, :func:`frf_markov`), and ERA on a block Hankel
+matrix of those (:func:`era`), whose poles give frequencies and damping ratios (:func:`era_modes`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cemsim.errors import CemsimError
+
+__all__ = ["EraModes", "era", "era_modes", "frf_markov", "h1_frf"]
+
+
+def h1_frf(u, y, fs, nperseg):
+    """H1 estimate of the frequency responses from inputs ``u`` (n, m) to outputs ``y`` (n, p).
+
+    H1(f) = S_yu(f) S_uu(f)^-1 from Welch-averaged (Hann, 50 % overlap) cross spectra.
+
+    Returns
+    -------
+    (f, H)
+        Frequencies (Hz, 0 ... fs/2) and responses (n_f, p, m).
+    """
+    import scipy.signal as sg
+
+    u, y = np.atleast_2d(np.asarray(u, float)), np.atleast_2d(np.asarray(y, float))
+    if u.shape[0] != y.shape[0]:
+        raise CemsimError(f"inputs and outputs must have the same number of samples ({u.shape[0]} != {y.shape[0]})")
+    if nperseg > u.shape[0]:
+        raise CemsimError(f"nperseg {nperseg} is longer than the record ({u.shape[0]} samples)")
+    m, p = u.shape[1], y.shape[1]
+    kw = dict(fs=fs, nperseg=nperseg)
+    f = sg.csd(u[:, 0], u[:, 0], **kw)[0]
+    # scipy: csd(a, b) = E[conj(A) B]; Guu[i, j] = E[U_i conj(U_j)], Gyu[i, j] = E[Y_i conj(U_j)]; H Guu = Gyu
+    Guu = np.empty((f.size, m, m), complex)
+    Gyu = np.empty((f.size, p, m), complex)
+    for j in range(m):
+        for i in range(m):
+            Guu[:, i, j] = sg.csd(u[:, j], u[:, i], **kw)[1]
+        for i in range(p):
+            Gyu[:, i, j] = sg.csd(u[:, j], y[:, i], **kw)[1]
+    H = np.linalg.solve(np.transpose(Guu, (0, 2, 1)), np.transpose(Gyu, (0, 2, 1)))
+    return f, np.transpose(H, (0, 2, 1))
+
+
+def frf_markov(H):
+    """Markov parameters (pulse response, (n, p, m)) of a discrete system from its responses on the FFT grid
+    0 ... fs/2 (as :func:`h1_frf` returns with an even ``nperseg``)."""
+    H = np.asarray(H, complex)
+    n = 2 * (H.shape[0] - 1)
+    return np.fft.irfft(H, n=n, axis=0)
+
+
+def era(markov, order, rows=None, cols=None):
+    """Eigensystem Realization Algorithm: a discrete realization (A, B, C) of ``order`` from Markov parameters.
+
+    Parameters
+    ----------
+    markov : ndarray (n, p, m)
+        Y_0 (feedthrough, unused), Y_1, Y_2, ... of the pulse response.
+    order : int
+        Model order (states) kept from the Hankel matrix's singular values.
+    rows, cols : int, optional
+        Block rows and columns of the Hankel matrix (default: enough for ``order`` and the data).
+
+    Returns
+    -------
+    (A, B, C, sigma)
+        Realization and the Hankel singular values (to judge the order).
+    """
+    Y = np.asarray(markov, float)
+    if Y.ndim != 3:
+        raise CemsimError(f"Markov parameters must have shape (n, p, m), got {Y.shape}")
+    n, p, m = Y.shape
+    rows = rows or max(int(np.ceil(2 * order / p)), 10)
+    cols = cols or max(int(np.ceil(2 * order / m)), 10)
+    if rows + cols + 1 > n:
+        raise CemsimError(f"ERA needs {rows + cols + 1} Markov parameters for {rows} x {cols} blocks, got {n}")
+    if order > min(rows * p, cols * m):
+        raise CemsimError(f"ERA order {order} exceeds the Hankel matrix rank bound {min(rows * p, cols * m)}")
+    H0 = np.empty((rows * p, cols * m))
+    H1 = np.empty_like(H0)
+    for i in range(rows):
+        for j in range(cols):
+            H0[i * p:(i + 1) * p, j * m:(j + 1) * m] = Y[1 + i + j]
+            H1[i * p:(i + 1) * p, j * m:(j + 1) * m] = Y[2 + i + j]
+    U, s, Vt = np.linalg.svd(H0, full_matrices=False)
+    U, sk, Vt = U[:, :order], s[:order], Vt[:order]
+    r = 1.0 / np.sqrt(sk)
+    A = (r[:, None] * (U.T @ H1 @ Vt.T)) * r[None, :]
+    B = (np.sqrt(sk)[:, None] * Vt)[:, :m]
+    C = (U * np.sqrt(sk)[None, :])[:p]
+    return A, B, C, s
+
+
+@dataclass(frozen=True)
+class EraModes:
+    """Modes of an identified discrete model, sorted by frequency (Im s > 0).
+
+    Attributes
+    ----------
+    freq_hz, zeta : ndarray
+        Natural frequency (Hz) and damping ratio of each mode.
+    peak : ndarray
+        The mode's contribution to the peak of the identified responses, ||C v|| ||w B|| / (1 - |z|) (the units
+        of the data): small for computational modes that fit noise.
+    order : int
+    """
+
+    freq_hz: np.ndarray
+    zeta: np.ndarray
+    peak: np.ndarray
+    order: int
+
+    def nearest(self, f_hz, window=0.15):
+        """(frequency, damping) of the identified mode with the largest ``peak`` within ``window`` (relative) of
+        ``f_hz``; (nan, nan) if there is none."""
+        near = np.flatnonzero(np.abs(np.log(self.freq_hz / f_hz)) <= np.log1p(window)) if self.freq_hz.size else []
+        if len(near) == 0:
+            return np.nan, np.nan
+        k = near[int(np.argmax(self.peak[near]))]
+        return float(self.freq_hz[k]), float(self.zeta[k])
+
+
+def era_modes(markov, dt, order, rows=None, cols=None):
+    """ERA realization (:func:`era`) and its oscillatory modes: s = log(z)/dt, f = |s|/2 pi, zeta = -Re s/|s|."""
+    A, B, C, _ = era(markov, order, rows, cols)
+    z, V = np.linalg.eig(A)
+    W = np.linalg.solve(V, B)
+    keep = (np.abs(z) > 0) & (z.imag > 1e-9)
+    z, peak = z[keep], (np.linalg.norm(C @ V, axis=0) * np.linalg.norm(W, axis=1))[keep]
+    peak = peak / np.maximum(1.0 - np.abs(z), 1e-12)
+    s = np.log(z) / dt
+    f = np.abs(s) / (2 * np.pi)
+    zeta = -s.real / np.abs(s)
+    k = np.argsort(f)
+    return EraModes(f[k], zeta[k], peak[k], int(order))

@@ -1,0 +1,307 @@
+"""Time-domain tests on the reduced modal model (cemsim.timedomain) and saved controllers (cemsim.control.saved).
+
+Second routes: the random test against the covariance of the same discrete loop; the open-loop random covariance
+against the continuous Table 3.1 analysis; ERA on free decays against the plant's identified damping (open loop)
+and the loop's eigenvalues (closed loop); ERA on closed-loop H1 FRFs against the eigenvalues; the time-domain CPOT
+instability against the eigenvalue gain limit; an exact one-sample delay against the Padé model; a saved controller
+against the designed one.
+"""
+
+from __future__ import annotations
+
+import json
+
+import control
+import numpy as np
+import pytest
+
+from cemsim.cli import main
+from cemsim.errors import CemsimError, ModelFileError
+from cemsim.timedomain import (
+    cpot_test,
+    decay_test,
+    digital_loop,
+    dwell_test,
+    era_modes,
+    frf_markov,
+    frf_test,
+    h1_frf,
+    random_test,
+)
+
+FIRST_THREE_HZ = (1.775, 2.432, 3.042)  # Table 2.1 ID frequencies of modes 7, 8, 9
+
+
+@pytest.fixture(scope="module")
+def a14(cem_modes):
+    from cemsim.control import design_h2
+
+    return design_h2("h2-a1.4", cem_modes)
+
+
+@pytest.fixture(scope="module")
+def plant(cem_modes):
+    from cemsim.control.evaluate import evaluation_plant
+
+    return evaluation_plant(cem_modes)
+
+
+@pytest.fixture(scope="module")
+def intensity(cem_structure, cem_modes):
+    from cemsim.openloop import open_loop_rms
+
+    return open_loop_rms(cem_structure, modes=cem_modes)["disturbance_intensity"]
+
+
+# ------------------------------------------------------------------------------------------------------------
+# ERA on systems with known poles
+# ------------------------------------------------------------------------------------------------------------
+def two_mode_system(dt):
+    w, z = 2 * np.pi * np.array([2.0, 5.0]), np.array([0.05, 0.02])
+    A = np.zeros((4, 4))
+    A[0, 1] = A[2, 3] = 1.0
+    A[1, 0], A[1, 1], A[3, 2], A[3, 3] = -w[0] ** 2, -2 * z[0] * w[0], -w[1] ** 2, -2 * z[1] * w[1]
+    B = np.array([[0, 0], [1, 0.5], [0, 0], [-0.3, 1]])
+    C = np.array([[1, 0, 0.4, 0], [0.2, 0, 1, 0]])
+    return control.sample_system(control.ss(A, B, C, np.zeros((2, 2))), dt), w, z
+
+
+def test_era_on_exact_markov_parameters_recovers_the_poles():
+    dt = 1 / 50
+    sysd, w, z = two_mode_system(dt)
+    A, B, C = (np.asarray(x) for x in (sysd.A, sysd.B, sysd.C))
+    markov = np.array([np.zeros((2, 2))] + [C @ np.linalg.matrix_power(A, k - 1) @ B for k in range(1, 200)])
+    modes = era_modes(markov, dt, order=4)
+    np.testing.assert_allclose(modes.freq_hz, w / (2 * np.pi), rtol=1e-8)  # |s| = omega_n
+    np.testing.assert_allclose(modes.zeta, z, rtol=1e-7)
+
+
+def test_h1_frf_and_era_from_random_data():
+    fs = 350.0
+    sysd, w, z = two_mode_system(1 / fs)
+    rng = np.random.default_rng(1)
+    n = 2**17
+    u = rng.standard_normal((n, 2))
+    y = np.asarray(control.forced_response(sysd, T=np.arange(n) / fs, U=u.T).outputs).T
+    f, H = h1_frf(u, y, fs, 4096)
+    exact = np.array([sysd(np.exp(2j * np.pi * fk / fs)) for fk in f[1:]])
+    off_peak = np.all(np.abs(f[1:, None] - w[None] / (2 * np.pi)) > 0.5, axis=1)
+    # away from the resonances (where the Hann window's leakage biases H1) the estimate is within 3 %
+    assert np.max(np.abs(H[1:][off_peak] - exact[off_peak])) < 0.03 * np.max(np.abs(exact))
+    modes = era_modes(frf_markov(H), 1 / fs, order=4)
+    np.testing.assert_allclose(modes.freq_hz, w / (2 * np.pi), rtol=2e-3)
+    np.testing.assert_allclose(modes.zeta, z, rtol=0.03)
+
+
+def test_era_rejects_ill_posed_requests():
+    with pytest.raises(CemsimError, match="Markov parameters"):
+        era_modes(np.zeros((10, 2)), 0.01, 2)
+    with pytest.raises(CemsimError, match="needs"):
+        era_modes(np.zeros((10, 2, 2)), 0.01, 4)
+    with pytest.raises(CemsimError, match="nperseg"):
+        h1_frf(np.zeros((100, 1)), np.zeros((100, 1)), 350.0, 256)
+
+
+# ------------------------------------------------------------------------------------------------------------
+# The digital loop
+# ------------------------------------------------------------------------------------------------------------
+def test_exact_one_sample_delay_and_pade_loops_have_the_same_dominant_modes(plant, a14):
+    from cemsim.timedomain.experiments import _model_loop_modes
+
+    modes = {}
+    for delay in ("sample", "pade"):
+        loop = digital_loop(plant, a14, outputs=(), delay=delay)
+        modes[delay] = _model_loop_modes(plant, a14, loop, delay, (7, 8, 9, 10, 20))
+    for (m, f1, z1), (_, f2, z2) in zip(modes["sample"], modes["pade"]):
+        assert f1 == pytest.approx(f2, rel=2e-3), m
+        assert 100 * z1 == pytest.approx(100 * z2, abs=0.1), m
+
+
+def test_open_loop_random_covariance_is_the_table_3_1_analysis(cem_structure, cem_modes, plant, a14, intensity):
+    """Gain 0: the discrete loop with the discrete 1-10 Hz filter against the continuous analysis."""
+    from cemsim.openloop import open_loop_rms
+
+    ref = open_loop_rms(cem_structure, modes=cem_modes)["rms_arcsec"]
+    r = random_test(plant, a14, intensity, duration_s=5.0, settle_s=0.0, gain=0.0, seed=0)
+    for k, v in ref.items():
+        assert r.predicted_arcsec[k] == pytest.approx(v, rel=0.01), k
+
+
+def test_random_test_matches_the_covariance_of_the_same_loop(plant, a14, intensity):
+    """A 1200 s record. Statistical tolerances: five 300 s records scattered by ~6 % (J_p), ~2 % (commands) and
+    up to 12 % (a single y LOS, pitch bending at 5.7 % closed-loop damping); 4x longer halves that."""
+    r = random_test(plant, a14, intensity, duration_s=1200.0, seed=11)
+    sim = np.array(list(r.rms_arcsec.values()))
+    cov = np.array(list(r.predicted_arcsec.values()))
+    assert np.sum(sim**2) == pytest.approx(np.sum(cov**2), rel=0.10)
+    np.testing.assert_allclose(sim, cov, rtol=0.15)
+    np.testing.assert_allclose(r.rms_volts, r.predicted_volts, rtol=0.05)
+    # the covariance of the digital loop is the continuous evaluation's prediction (Table 3.2 column)
+    assert r.disturbance_rms_volts == pytest.approx(1.84, rel=0.05)
+
+
+def test_loop_rejects_bad_input(plant, a14):
+    loop = digital_loop(plant, a14, outputs=())
+    with pytest.raises(CemsimError, match="shape"):
+        loop.simulate(np.zeros((10, 3)))
+    with pytest.raises(CemsimError, match="non-finite"):
+        loop.simulate(np.full((10, 8), np.nan))
+    with pytest.raises(CemsimError, match="delay"):
+        digital_loop(plant, a14, delay="none")
+    with pytest.raises(CemsimError, match="gain"):
+        digital_loop(plant, a14, gain=-1.0)
+    with pytest.raises(CemsimError, match="unknown loop output"):
+        loop.output_index(["oss3_x"])
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Dwell, decay, FRF/ERA, CPOT
+# ------------------------------------------------------------------------------------------------------------
+def test_dwell_is_the_open_loop_until_closure_and_reduces_the_los_after(plant, a14):
+    r = dwell_test(plant, a14, FIRST_THREE_HZ)
+    k = int(round(r.t_close_s * 350.0))
+    np.testing.assert_allclose(r.los[:k], r.los_open_loop[:k], rtol=0, atol=1e-9 * np.abs(r.los).max())
+    assert np.all(r.u[:k] == 0.0) and np.abs(r.u[k:]).max() > 0.0
+    for key, closed in r.rms_closed_arcsec.items():
+        assert closed < 0.8 * r.rms_open_loop_arcsec[key], key
+
+
+def test_open_loop_free_decay_identifies_the_table_2_1_damping(plant, a14):
+    r = decay_test(plant, a14, FIRST_THREE_HZ, gain=0.0)
+    table = {7: (1.775, 0.35), 8: (2.432, 0.22), 9: (3.042, 0.34)}  # Table 2.1 ID, applied to the plant
+    for row in r.modes:
+        f, z = table[row["report_mode"]]
+        assert row["era_hz"] == pytest.approx(f, rel=1e-3)
+        assert row["era_zeta_pct"] == pytest.approx(z, rel=0.02)
+
+
+def test_closed_loop_free_decay_identifies_the_loop_poles(plant, a14):
+    r = decay_test(plant, a14, FIRST_THREE_HZ, gain=1.0)
+    for row in r.modes:
+        assert row["era_hz"] == pytest.approx(row["model_hz"], rel=5e-3)
+        assert row["era_zeta_pct"] == pytest.approx(row["model_zeta_pct"], abs=0.3)
+    assert r.modes[0]["model_zeta_pct"] > 5.0  # the first torsion is actively damped (Table 3.7: 14.8 %)
+
+
+def test_closed_loop_frf_era_identifies_the_first_torsion(plant, a14, intensity):
+    """ERA on noisy closed-loop FRFs (report §3.3.5). The first torsion is separated from the other loop poles
+    and is identified within 10 %; pitch bending (2.47 Hz) sits 2 % from a 14 %-damped loop pole at 2.53 Hz, which
+    ERA merges (identified 7-10 % against 5.7 %), so only its frequency is checked."""
+    r = frf_test(plant, a14, intensity, duration_s=600.0, seed=3)
+    by = {row["report_mode"]: row for row in r.modes}
+    assert by[7]["era_zeta_pct"] == pytest.approx(by[7]["model_zeta_pct"], rel=0.10)
+    for m in (7, 8, 9):
+        assert by[m]["era_hz"] == pytest.approx(by[m]["model_hz"], rel=0.03), m
+
+
+def test_cpot_time_domain_instability_at_the_eigenvalue_limit(plant, a14, intensity):
+    gains = np.round(np.arange(1.8, 2.81, 0.1), 6)
+    r = cpot_test(plant, a14, intensity, gains, duration_s=40.0, seed=2)
+    assert r.growth[0] < 1.5  # stable gains: bounded response
+    # the first scanned gain that diverges is the first one beyond the eigenvalue limit, or the next (a loop just
+    # past the limit grows slowly)
+    beyond = [g for g in gains if g > r.eigenvalue_limit]
+    assert r.unstable_gain in beyond[:2]
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Saved controllers
+# ------------------------------------------------------------------------------------------------------------
+def test_saved_controller_round_trip_runs_the_same_tests(tmp_path, plant, a14, intensity):
+    from cemsim.control.saved import load_controller, save_controller
+
+    path = tmp_path / "a14.npz"
+    save_controller(a14, path)
+    loaded = load_controller(path)
+    assert loaded.name == a14.name and loaded.plant == "undamped" and loaded.layout is None
+    assert loaded.sample_rate_hz == pytest.approx(350.0)
+    for a, b in ((loaded.discrete, a14.discrete), (loaded.statespace, a14.statespace)):
+        for m in "ABCD":
+            np.testing.assert_array_equal(getattr(a, m), getattr(b, m))
+        assert list(a.input_labels) == list(b.input_labels) and list(a.output_labels) == list(b.output_labels)
+    r1 = random_test(plant, a14, intensity, duration_s=10.0, seed=5)
+    r2 = random_test(plant, loaded, intensity, duration_s=10.0, seed=5)
+    assert r1.rms_arcsec == r2.rms_arcsec and r1.rms_volts == r2.rms_volts
+
+
+def test_saved_damped_controller_keeps_its_layout(tmp_path, a14):
+    import dataclasses
+
+    from cemsim.control.saved import load_controller, save_controller
+
+    path = tmp_path / "pas.npz"
+    save_controller(dataclasses.replace(a14, plant="damped", layout="phase2_60"), path)
+    loaded = load_controller(path)
+    assert (loaded.plant, loaded.layout) == ("damped", "phase2_60")
+
+
+@pytest.mark.parametrize("change, key", [
+    (lambda d: d.pop("Ac"), "Ac"),
+    (lambda d: d.update(A=np.full((60, 60), np.nan)), "A"),
+    (lambda d: d.update(B=np.zeros((60, 3))), "A/B/C/D"),
+    (lambda d: d.update(dt=np.array(-1.0)), "dt"),
+    (lambda d: d.update(cemsim_controller=np.array(99)), "cemsim_controller"),
+    (lambda d: d.update(outputs=np.array([f"accel_{i}" for i in range(1, 9)])), "outputs"),
+    (lambda d: d.update(plant=np.array("damped"), layout=np.array("")), "layout"),
+    (lambda d: d.update(name=np.array([1, 2])), "name"),
+])
+def test_bad_saved_controller_files_name_the_key(tmp_path, a14, change, key):
+    from cemsim.control.saved import load_controller, save_controller
+
+    good = tmp_path / "good.npz"
+    save_controller(a14, good)
+    data = dict(np.load(good))
+    change(data)
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **data)
+    with pytest.raises(ModelFileError) as err:
+        load_controller(bad)
+    assert f"{bad}: {key}" in str(err.value)
+
+
+def test_unreadable_saved_controller(tmp_path):
+    from cemsim.control.saved import load_controller
+
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a zip")
+    with pytest.raises(ModelFileError, match="not a readable .npz"):
+        load_controller(junk)
+    with pytest.raises(ModelFileError, match="no such file"):
+        load_controller(tmp_path / "missing.npz")
+
+
+# ------------------------------------------------------------------------------------------------------------
+# CLI
+# ------------------------------------------------------------------------------------------------------------
+def test_simulate_cli_runs_a_saved_controller(tmp_path, a14, capsys):
+    from cemsim.control.saved import save_controller
+
+    path = tmp_path / "a14.npz"
+    save_controller(a14, path)
+    assert main(["simulate", str(path), "--test", "decay", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [row["report_mode"] for row in out["modes"]] == [7, 8, 9]
+    assert out["modes"][0]["report_table_3_7_pct"] == 14.8
+    assert out["modes"][0]["era_zeta_pct"] == pytest.approx(out["modes"][0]["model_zeta_pct"], abs=0.3)
+    picture = tmp_path / "dwell.png"
+    assert main(["simulate", str(path), "--test", "dwell", "--plot", str(picture)]) == 0
+    assert "loop closed at 10 s" in capsys.readouterr().out and picture.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "missing.npz"], "no such file"),
+    (["simulate", "h2-nope"], "no such controller file"),
+    (["simulate", "h2-a1.4", "--test", "random", "--plot", "x.png"], "--plot draws the dwell test"),
+    (["simulate", "h2-a1.4", "--test", "dwell", "--plot", "x.nope"], "cannot write an image"),
+    (["simulate", "h2-a1.4", "--gain", "-1"], "must be a finite number >= 0"),
+    (["simulate", "h2-a1.4", "--duration", "0"], "must be a positive finite number"),
+    (["simulate", "h2-a1.4", "--test", "cpot", "--gain", "2"], "--gain does not apply"),
+    (["simulate", "h2-a1.4", "--test", "bogus"], "invalid choice"),
+])
+def test_simulate_cli_bad_input_exits_2(argv, words, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    assert code == 2 and words in err and "Traceback" not in err
