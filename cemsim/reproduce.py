@@ -217,11 +217,12 @@ def _design_section(structure, modes, progress=None):
     from cemsim.control import build_controller
     from cemsim.control.evaluate import KEYS, evaluate_controller
 
-    results = {}
+    results, controllers = {}, {}
     for name, _table in CONTROLLERS:
         if progress is not None:
             progress(name)
-        results[name] = evaluate_controller(build_controller(name, modes), structure, modes=modes)
+        controllers[name] = build_controller(name, modes)
+        results[name] = evaluate_controller(controllers[name], structure, modes=modes)
     lines = ["", "## 7. Controllers on the full evaluation plant (§3.3.4, §3.4.4, §4.6.2; Tables 3.2-3.7, 4.18)", "",
              "Each controller is synthesized from its specification file (models/controllers/) by frequency-shaped "
              "H2 (slycot sb10hd, cross-checked against two Riccati equations) on the 9-mode design model "
@@ -285,7 +286,7 @@ def _design_section(structure, modes, progress=None):
     lines += ["", "Each controller's full requirements report (`cemsim design NAME`):", ""]
     for name, _table in CONTROLLERS:
         lines += ["```", results[name].summary(), "```", ""]
-    return lines, {name: r.as_dict() for name, r in results.items()}
+    return lines, {name: r.as_dict() for name, r in results.items()}, controllers
 
 
 def _lvf_design_section(modes):
@@ -323,6 +324,99 @@ def _auto_tune_section(structure, modes, max_evaluations=30):
     return lines, {**t.as_dict(), "tuned_requirements": t.tuned_evaluation.requirements}
 
 
+#: Controllers run through the time-domain tests of section 10.
+TIME_DOMAIN_CONTROLLERS = ("h2-a1.4", "haclac-1.2", "hacpas-1.6.1.2")
+
+
+def _time_domain_section(structure, modes, controllers, out):
+    from cemsim import fullsim
+    from cemsim.control.evaluate import KEYS, REPORT, evaluation_plant
+    from cemsim.openloop import open_loop_rms
+    from cemsim.timedomain import cpot_test, decay_test, dwell_test, random_test
+
+    intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
+    first3 = (1.775, 2.432, 3.042)  # Table 2.1 ID frequencies of modes 7-9
+    lines = ["", "## 10. Time-domain tests (report §3.3.5, §3.4.4, §4.6.2)", "",
+             "Each controller's discrete form (Tustin, 350 Hz) runs in a digital loop with the exact zero-order-hold "
+             "model of its evaluation plant and an exact one-sample computational delay (`cemsim simulate`). Random "
+             "test: 1-10 Hz Gaussian thruster commands of the calibrated intensity, 120 s record after 20 s of "
+             "settling, as the report's measurements; beside it the covariance of the same discrete loop and the "
+             "report's measured value.", ""]
+    results = {}
+    plants = {}
+    for name in TIME_DOMAIN_CONTROLLERS:
+        k = controllers[name]
+        plants[name] = evaluation_plant(modes, k.plant, k.layout)
+        results[name] = {"random": random_test(plants[name], k, intensity, duration_s=120.0, seed=1)}
+    lines += ["| output | " + " | ".join(f"{n}: simulated, covariance, report meas." for n in TIME_DOMAIN_CONTROLLERS)
+              + " |", "|---|" + "---|" * len(TIME_DOMAIN_CONTROLLERS)]
+    for i, key in enumerate(KEYS + tuple(f"u{j}" for j in range(1, 9))):
+        cells = []
+        for name in TIME_DOMAIN_CONTROLLERS:
+            r = results[name]["random"]
+            ref = REPORT.get(name, {})
+            if key in KEYS:
+                sim, cov, meas = r.rms_arcsec[key], r.predicted_arcsec[key], ref["measured_closed_loop"][key]
+                cells.append(f"{sim:.1f}, {cov:.1f}, {meas:.1f}")
+            else:
+                j = i - len(KEYS)
+                cells.append(f"{r.rms_volts[j]:.3f}, {r.predicted_volts[j]:.3f}, {ref['measured_volts'][j]:.3f}")
+        unit = "arc-sec" if key in KEYS else "V"
+        lines.append(f"| {key} ({unit}) | " + " | ".join(cells) + " |")
+    lines += ["", "Closed-loop damping identified by ERA from the free decay after sines at the first three elastic "
+              "modes (order 100), beside the loop's eigenvalues and the report's ERA identification (Table 3.7, "
+              "§4.6.2); CPOT: the loop gain raised by 0.1 with the random disturbance on until the response "
+              "diverges, beside the eigenvalue limit of the same loop and the report's observed limit. A pole damped "
+              "by more than ~30 % (HAC/PAS's first torsion) decays within a few cycles and is identified loosely; "
+              "ERA's value is that of the strongest identified pole within 15 % of the model's frequency, which for "
+              "closely spaced, heavily damped poles can be a neighbour's (HAC/PAS mode 9).", "",
+              "| controller | mode 7: ERA, model, report % | mode 8 | mode 9 | CPOT: time domain, eigenvalues, "
+              "report |", "|---|---|---|---|---|"]
+    for name in TIME_DOMAIN_CONTROLLERS:
+        k, plant = controllers[name], plants[name]
+        dec = decay_test(plant, k, first3, gain=1.0)
+        cp = cpot_test(plant, k, intensity, duration_s=40.0, seed=2)
+        results[name].update(decay=dec, cpot=cp)
+        ref = REPORT.get(name, {})
+        table = ref.get("closed_loop_damping_pct") or {}
+        cells = [f"{row['era_zeta_pct']:.2f}, {row['model_zeta_pct']:.2f}, {table.get(str(row['report_mode']), '-')}"
+                 for row in dec.modes]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {cp.unstable_gain:g}, {cp.eigenvalue_limit:.2f}, "
+                     f"{ref.get('cpot_limit') or '-'} |")
+    dwell = dwell_test(plants["h2-a1.4"], controllers["h2-a1.4"], first3)
+    results["dwell_h2-a1.4"] = dwell
+    try:
+        from cemsim.viz.plots import plot_dwell
+
+        picture = plot_dwell(dwell, out / "dwell.png").name
+        lines += ["", "Dwell test of H2/LQG A1.4 (Fig. 3.14): sines at the first three elastic modes on all thrusters "
+                  "for 7 s, loop closed at 10 s:", "", f"![dwell]({picture})"]
+    except Exception as exc:  # a picture must not stop the report
+        lines += ["", f"(dwell picture not drawn: {exc})"]
+    # the full exudyn model against the reduced modal model, open loop
+    n = int(round(2.0 * fullsim.SAMPLE_RATE_HZ))
+    forces = fullsim.band_limited_forces(n, band_hz=10.0, rms_n=1.0, seed=1)
+    full = fullsim.simulate_full(structure, forces)
+    modal = fullsim.simulate_modal(structure, forces, modes=modes)
+    err = fullsim.compare(full, modal)
+    acc = [v for key, v in err.items() if key.startswith("accel")]
+    los = [v for key, v in err.items() if key.startswith("oss")]
+    results["fullsim"] = {"duration_s": 2.0, "errors": err, "real_time_factor": full.info["real_time_factor"]}
+    lines += ["", "Full exudyn model (nonlinear, generalized-alpha at 1/2800 s) against the reduced modal model (modes "
+              "below 30 Hz), open loop, 2 s of 0-10 Hz random thruster forces (1 N RMS each), relative RMS error of "
+              f"the difference below 10 Hz: accelerometers max {100 * max(acc):.2f} % (median "
+              f"{100 * float(np.median(acc)):.2f} %), LOS max {100 * max(los):.2f} %; full-model real-time factor "
+              f"{full.info['real_time_factor']:.2f}. 10 s runs, closed loop and the convergence with the step and "
+              "the modes kept: `python examples/fullsim_crosscheck.py --measure` (accelerometers <= 5.5 % open / "
+              "8.0 % closed loop, LOS <= 0.7 %; the gap halves from 30 to 60 Hz of modes kept).", ""]
+    data = {}
+    for name in TIME_DOMAIN_CONTROLLERS:
+        data[name] = {key: v.as_dict() for key, v in results[name].items()}
+    data["dwell_h2-a1.4"] = dwell.as_dict()
+    data["fullsim"] = results["fullsim"]
+    return lines, data
+
+
 def reproduce(out="reproduction", progress=True, model=None):
     """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
 
@@ -338,7 +432,7 @@ def reproduce(out="reproduction", progress=True, model=None):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    steps = _Steps(10, progress)
+    steps = _Steps(11, progress)
     definition = load_model(model)
     steps.step("structure")
     structure = build_structure(definition)
@@ -363,7 +457,7 @@ def reproduce(out="reproduction", progress=True, model=None):
     openloop_lines, openloop = _openloop_section(structure, modes)
     lines += openloop_lines
     steps.step("controllers")
-    design_lines, design = _design_section(structure, modes)
+    design_lines, design, controllers = _design_section(structure, modes)
     lines += design_lines
     steps.step("LVF gain design")
     lvf_lines, lvf_design = _lvf_design_section(modes)
@@ -371,6 +465,9 @@ def reproduce(out="reproduction", progress=True, model=None):
     steps.step("auto-tune A1.4")
     tune_lines, tuned = _auto_tune_section(structure, modes)
     lines += tune_lines
+    steps.step("time-domain tests")
+    time_lines, time_domain = _time_domain_section(structure, modes, controllers, out)
+    lines += time_lines
     steps.step("pictures")
     picture = None
     try:
@@ -397,7 +494,7 @@ def reproduce(out="reproduction", progress=True, model=None):
         "total_mass_lb": structure.total_mass() / LB, "modes": modes.table(),
         "table_2_1": [m.as_dict() for m in matches], "table_4_7": energy, "damping": damping, "crosscheck": check,
         "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "auto_tune_h2_a1_4": tuned,
-        "seconds": elapsed,
+        "time_domain": time_domain, "seconds": elapsed,
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")

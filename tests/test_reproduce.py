@@ -38,6 +38,15 @@ def test_reproduce_writes_report_results_and_picture(reproduction):
     assert len(gains) == 8 and gains[0]["table_3_4"] == 0.18661
     assert set(results["auto_tune_h2_a1_4"]["hand"]) >= {"jp", "sigma_min_input", "rolloff_db"}
     assert "## 9. Automatic weight tuning" in report
+    # the time-domain tests: simulated beside the covariance and the report's measured values
+    td = results["time_domain"]
+    for name in ("h2-a1.4", "haclac-1.2", "hacpas-1.6.1.2"):
+        r = td[name]["random"]
+        assert set(r["rms_arcsec"]) == set(r["predicted_arcsec"]) and len(r["rms_volts"]) == 8
+        assert [m["report_mode"] for m in td[name]["decay"]["modes"]] == [7, 8, 9]
+        assert td[name]["cpot"]["unstable_gain"] > 1.0
+    assert max(td["fullsim"]["errors"].values()) < 0.5 and (reproduction / "dwell.png").stat().st_size > 10_000
+    assert "## 10. Time-domain tests" in report
 
 
 def test_plot_model_cli(tmp_path, capsys):
