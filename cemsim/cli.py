@@ -161,6 +161,21 @@ def _build_parser():
     p.add_argument("--plot", default=None, metavar="FILE", help="dwell: write the LOS histories to this image")
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("whatif", help="damper what-if studies: added damping and open-loop LOS per case "
+                                      "(banded MSE), serial or on a dask cluster")
+    p.add_argument("study", choices=["temperature", "loss", "groups"],
+                   help="temperature: design-equation properties at --values deg F (default 70,72.5,75,77.5,79.5); "
+                        "loss: measured loss factors scaled by --values (default 0.5,1,1.5,2); groups: the layout, "
+                        "then without each damper group in turn")
+    _add_model(p)
+    p.add_argument("--layout", default="phase2_60", metavar="NAME_OR_PATH", help="damper layout (default phase2_60)")
+    p.add_argument("--values", default=None, metavar="V,...", help="temperatures (deg F) or loss-factor scales")
+    p.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="evaluate on a local dask.distributed cluster of N worker processes (default 0: serial)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="evaluate on a running dask.distributed scheduler (e.g. tcp://host:8786)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values")
     p.add_argument("what", choices=["model", "frf", "sigma"],
                    help="model: 3D wireframe; frf: Bode plots of output/input pairs; sigma: singular values of "
@@ -660,7 +675,68 @@ def _simulate(args):
     return 0
 
 
-_COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate,
+def _values(text, what):
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise CemsimError(f"--values must be comma-separated numbers ({what}), not {text!r}") from None
+    if not values or any(not (v == v and abs(v) != float("inf")) for v in values):
+        raise CemsimError(f"--values must be finite numbers ({what}), not {text!r}")
+    return values
+
+
+def _whatif(args):
+    from cemsim import whatif
+    from cemsim.damping.data import load_layout
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure
+
+    if args.workers < 0:
+        raise CemsimError(f"--workers must be >= 0, got {args.workers}")
+    if args.workers and args.scheduler:
+        raise CemsimError("give --workers (a local cluster) or --scheduler (a running one), not both")
+    if args.values is not None and args.study == "groups":
+        raise CemsimError("--values sets the temperatures or loss scales; the groups study has none")
+    layout = load_layout(args.layout)  # a bad layout fails before the model is built
+    if args.study == "temperature":
+        cases = whatif.temperature_cases(_values(args.values, "deg F") if args.values else
+                                         (70.0, 72.5, 75.0, 77.5, 79.5), layout)
+    elif args.study == "loss":
+        scales = _values(args.values, "loss-factor scales") if args.values else (0.5, 1.0, 1.5, 2.0)
+        cases = whatif.loss_factor_cases(scales, layout)
+    else:
+        cases = whatif.group_cases(layout)
+    structure = build_structure(args.model)
+    modes = solve_modes(structure)
+    client = cluster = None
+    try:
+        if args.workers or args.scheduler:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise CemsimError("--workers/--scheduler need dask.distributed: pip install 'cemsim[scale]'") from None
+            if args.scheduler:
+                client = Client(args.scheduler, timeout=10)
+            else:
+                cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+                client = Client(cluster)
+        result = whatif.sweep(structure, cases, modes=modes, client=client, progress=not args.json)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+        return 0
+    print(f"What-if study '{args.study}' on layout {layout.name} ({len(cases)} cases, {result.backend}); "
+          f"open-loop reductions from the undamped plant (Table 2.1 ID), 1-10 Hz thruster disturbance")
+    print(result.table())
+    return 0
+
+
+_COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate, "whatif": _whatif,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
              "dampers": _dampers, "plot": _plot}

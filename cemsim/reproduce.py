@@ -417,6 +417,23 @@ def _time_domain_section(structure, modes, controllers, out):
     return lines, data
 
 
+def _whatif_section(structure, modes):
+    from cemsim.whatif import DOMINANT, group_cases, sweep
+
+    result = sweep(structure, group_cases("phase2_60"), modes=modes, progress=False)
+    lines = ["", "## 11. Damper what-if: what each damper group of phase2_60 buys (beyond the report)", "",
+             "Banded MSE with the measured properties (Table 4.12) for the whole layout and for the layout without "
+             "each of its groups (Table 4.9) in turn; open-loop RMS LOS reduction from the undamped plant for the "
+             "1-10 Hz thruster disturbance (`cemsim whatif groups`; `--workers N` runs it on a dask cluster).", "",
+             "| case | dampers | " + " | ".join(f"mode {m} %" for m in DOMINANT) + " | LOS red. x / y % |",
+             "|---|---|" + "---|" * len(DOMINANT) + "---|"]
+    for c in result.cases:
+        z = " | ".join(f"{c['added_damping_pct'].get(str(m), float('nan')):.2f}" for m in DOMINANT)
+        lines.append(f"| {c['label']} | {c['dampers']} | {z} | {100 * c['reduction']['average_x']:.1f} / "
+                     f"{100 * c['reduction']['average_y']:.1f} |")
+    return lines, result.as_dict()
+
+
 def reproduce(out="reproduction", progress=True, model=None):
     """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
 
@@ -432,7 +449,7 @@ def reproduce(out="reproduction", progress=True, model=None):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    steps = _Steps(11, progress)
+    steps = _Steps(12, progress)
     definition = load_model(model)
     steps.step("structure")
     structure = build_structure(definition)
@@ -468,6 +485,9 @@ def reproduce(out="reproduction", progress=True, model=None):
     steps.step("time-domain tests")
     time_lines, time_domain = _time_domain_section(structure, modes, controllers, out)
     lines += time_lines
+    steps.step("what-if")
+    whatif_lines, whatif = _whatif_section(structure, modes)
+    lines += whatif_lines
     steps.step("pictures")
     picture = None
     try:
@@ -494,7 +514,7 @@ def reproduce(out="reproduction", progress=True, model=None):
         "total_mass_lb": structure.total_mass() / LB, "modes": modes.table(),
         "table_2_1": [m.as_dict() for m in matches], "table_4_7": energy, "damping": damping, "crosscheck": check,
         "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "auto_tune_h2_a1_4": tuned,
-        "time_domain": time_domain, "seconds": elapsed,
+        "time_domain": time_domain, "whatif_groups": whatif, "seconds": elapsed,
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")

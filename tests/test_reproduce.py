@@ -47,6 +47,9 @@ def test_reproduce_writes_report_results_and_picture(reproduction):
         assert td[name]["cpot"]["unstable_gain"] > 1.0
     assert max(td["fullsim"]["errors"].values()) < 0.5 and (reproduction / "dwell.png").stat().st_size > 10_000
     assert "## 10. Time-domain tests" in report
+    groups = results["whatif_groups"]["cases"]
+    assert groups[0]["dampers"] == 60 and all(g["dampers"] < 60 for g in groups[1:])
+    assert "## 11. Damper what-if" in report
 
 
 def test_plot_model_cli(tmp_path, capsys):

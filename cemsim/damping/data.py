@@ -157,6 +157,7 @@ class DamperLayout:
     source: str
     path: str
     members: tuple  # ((member id, damper type), ...) sorted by id
+    groups: tuple = ()  # ((note, (member ids...)), ...) in file order, as the layout file groups them
 
     @property
     def ids(self):
@@ -164,6 +165,18 @@ class DamperLayout:
 
     def type_of(self, member_id):
         return dict(self.members)[member_id]
+
+    def without_group(self, index):
+        """A copy without the dampers of group ``index`` (0-based, file order): a what-if layout."""
+        from cemsim.errors import CemsimError
+
+        if not 0 <= index < len(self.groups):
+            raise CemsimError(f"layout {self.name!r} has {len(self.groups)} damper groups, no group {index}")
+        note, ids = self.groups[index]
+        drop = set(ids)
+        return DamperLayout(f"{self.name} without group {index + 1}", f"{self.description}; without {note}",
+                            self.source, self.path, tuple(m for m in self.members if m[0] not in drop),
+                            tuple(g for i, g in enumerate(self.groups) if i != index))
 
     def count_by_type(self):
         out = {}
@@ -204,7 +217,7 @@ def load_layout(name_or_path):
     _check_keys(candidate, "", raw, ("layout", "group"), ("layout", "group"))
     head = raw["layout"]
     _check_keys(candidate, "layout", head, ("name", "description", "source"), ("name",))
-    members = {}
+    members, groups = {}, []
     if not isinstance(raw["group"], list) or not raw["group"]:
         raise ModelFileError(candidate, "group", "must be a non-empty array of tables [[group]]")
     for i, g in enumerate(raw["group"]):
@@ -220,5 +233,6 @@ def load_layout(name_or_path):
             if member_id in members:
                 raise ModelFileError(candidate, f"{key}.ids", f"member {member_id} is listed twice")
             members[member_id] = g["type"]
+        groups.append((str(g.get("note", f"group {i + 1}")), tuple(range(ids[0], ids[1] + 1))))
     return DamperLayout(str(head["name"]), str(head.get("description", "")), str(head.get("source", "")),
-                        str(candidate), tuple(sorted(members.items())))
+                        str(candidate), tuple(sorted(members.items())), tuple(groups))

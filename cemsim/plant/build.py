@@ -287,12 +287,18 @@ def plant_from_modes(modes, identified=False, zeta=DEFAULT_DAMPING, **options):
 
 
 def damped_modal_data(structure, layout="phase2_60", properties="measured", base_damping=DEFAULT_DAMPING):
-    """(freq_hz, zeta, phi) of the damped structure by banded MSE: zeta = base + added MSE damping."""
-    from cemsim.damping.data import load_bands, load_layout
+    """(freq_hz, zeta, phi) of the damped structure by banded MSE: zeta = base + added MSE damping.
+
+    ``layout``: a layout name, file or :class:`~cemsim.damping.data.DamperLayout`; ``properties``: "measured",
+    "predicted" (band tables) or a property source object (e.g. :class:`~cemsim.damping.mse.DesignProperties`).
+    """
+    from cemsim.damping.data import DamperLayout, load_bands, load_layout
     from cemsim.damping.mse import BandProperties, banded_mse
 
     bands = load_bands()
-    result = banded_mse(structure, load_layout(layout), bands, BandProperties(bands, properties))
+    layout = layout if isinstance(layout, DamperLayout) else load_layout(layout)
+    props = BandProperties(bands, properties) if isinstance(properties, str) else properties
+    result = banded_mse(structure, layout, bands, props)
     phi = np.column_stack([result.mode_shape(r) for r in result.rows])
     return result.freq_hz, base_damping + result.added_damping_pct / 100.0, phi
 
@@ -376,7 +382,8 @@ def damped_plant(structure, layout="phase2_60", identified=False, properties="me
     freq, zeta, phi = damped_modal_data(structure, layout, properties)
     overrides = damped_identified_overrides(structure, freq, phi, undamped_modes) if identified else []
     plant = build_plant(structure, freq, zeta, phi, overrides={o["mode"]: (o["freq_hz"], o["zeta"]) for o in overrides},
-                        source=f"{structure.name} damped {layout}" + (" (Table 2.3 ID)" if identified else ""),
+                        source=f"{structure.name} damped {getattr(layout, 'name', layout)}"
+                        + (" (Table 2.3 ID)" if identified else ""),
                         **options)
     return _annotate(plant, overrides)
 
