@@ -261,6 +261,16 @@ def _model_loop_modes(plant, controller, loop, delay, report_modes):
              float(cl.zeta_closed[kept.index(pos[rm])])) for rm in report_modes]
 
 
+def _era_rows(era, model_modes):
+    """One dict per (report mode, model Hz, model zeta): the model's loop pole beside the ERA pole for it."""
+    rows = []
+    for rm, f_model, z_model in model_modes:
+        f_era, z_era = era.nearest(f_model)
+        rows.append({"report_mode": rm, "model_hz": f_model, "model_zeta_pct": 100 * z_model, "era_hz": f_era,
+                     "era_zeta_pct": 100 * z_era})
+    return rows
+
+
 @_one_blas_thread
 def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gain=1.0, amplitude_volts=1.0,
                t_excite_s=7.0, duration_s=20.0, order=100, delay="sample", decimate=7):
@@ -306,11 +316,7 @@ def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gai
     blocks = max(int(np.ceil(2 * order / yd.shape[1])), 10)
     era = era_modes(np.concatenate([np.zeros_like(yd[:1]), yd]), dt * step, int(order), blocks,
                     min(yd.shape[0] - blocks - 2, 4 * blocks * yd.shape[1]))
-    out = []
-    for rm, f_model, z_model in _model_loop_modes(plant, controller, loop, delay, report_modes):
-        f_era, z_era = era.nearest(f_model)
-        out.append({"report_mode": rm, "model_hz": f_model, "model_zeta_pct": 100 * z_model, "era_hz": f_era,
-                    "era_zeta_pct": 100 * z_era})
+    out = _era_rows(era, _model_loop_modes(plant, controller, loop, delay, report_modes))
     return DecayResult(controller=controller.name, gain=float(gain), frequencies_hz=freqs, order=int(order),
                        modes=out, t=np.arange(n) * dt, response=Y[:, rows], outputs=tuple(meas + list(LOS)))
 
@@ -381,11 +387,7 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     k_max = int(round(era_band_hz / df))
     era = era_modes(frf_markov(H[:k_max + 1]), 1.0 / (2 * k_max * df), int(order), int(hankel_blocks),
                     int(hankel_blocks))
-    rows = []
-    for rm, f_model, z_model in _model_loop_modes(plant, controller, loop, delay, report_modes):
-        f_era, z_era = era.nearest(f_model)
-        rows.append({"report_mode": rm, "model_hz": f_model, "model_zeta_pct": 100 * z_model, "era_hz": f_era,
-                     "era_zeta_pct": 100 * z_era})
+    rows = _era_rows(era, _model_loop_modes(plant, controller, loop, delay, report_modes))
     return FrfResult(controller=controller.name, duration_s=duration_s, order=order, modes=rows, f_hz=f, frf=H)
 
 
