@@ -112,7 +112,10 @@ def random_test(plant, controller, intensity, *, duration_s=120.0, settle_s=20.0
     seed : int, optional
         Random generator seed.
     keep_history : bool
-        Keep the time histories (``history``: ``t`` s, ``los`` arc-sec, ``u`` V, ``d`` V).
+        Keep the time histories (``history``: ``t`` s, ``los`` arc-sec, ``u`` V, ``d`` V; ``meas`` the
+        controller's measurements in in/s^2 (accelerometers) or in/s, named by ``meas_names``; ``xi`` the
+        plant's mass-normalized modal displacements, m sqrt(kg), of the modes ``mode_numbers``, so that the
+        node displacements are ``phi[:, mode_numbers - 1] @ xi`` with the shapes the plant was built from).
 
     Returns
     -------
@@ -129,7 +132,11 @@ def random_test(plant, controller, intensity, *, duration_s=120.0, settle_s=20.0
     dt = loop.dt
     n_settle, n = int(round(settle_s / dt)), int(round(duration_s / dt))
     d, flt = _disturbance(n_settle + n, dt, intensity, band_hz, filter_order, seed)
-    Y, _ = loop.simulate(d)
+    if keep_history:
+        Y, _, X = loop.simulate(d, return_states=True)
+        X = X[n_settle:]
+    else:
+        Y, _ = loop.simulate(d)
     Y, d = Y[n_settle:], d[n_settle:]
     los_rows = loop.output_index(LOS)
     u_rows = [i for i, o in enumerate(loop.outputs) if o.startswith("u_")]
@@ -137,8 +144,12 @@ def random_test(plant, controller, intensity, *, duration_s=120.0, settle_s=20.0
     cov = covariance_rms(loop.statespace(), intensity / dt, shaping_filter=flt)
     history = None
     if keep_history:
+        meas = list(controller.discrete.input_labels)
+        xi_rows = [loop.plant_states.index(f"xi_{int(m)}") for m in plant.mode_numbers]
         history = {"t": np.arange(n) * dt, "los": Y[:, los_rows] / ARCSEC, "u": Y[:, u_rows], "d": d,
-                   "los_names": LOS}
+                   "los_names": LOS, "u_names": tuple(loop.outputs[r] for r in u_rows),
+                   "meas": Y[:, loop.output_index(meas)], "meas_names": tuple(meas),
+                   "xi": X[:, xi_rows], "mode_numbers": np.asarray(plant.mode_numbers, int)}
     return RandomResult(
         controller=controller.name, duration_s=duration_s, settle_s=float(settle_s), gain=float(gain), delay=delay,
         intensity=intensity,

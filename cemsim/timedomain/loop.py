@@ -56,6 +56,9 @@ class DigitalLoop:
         ``"sample"`` or ``"pade"``.
     controller : str
         Controller name.
+    plant_states : tuple of str
+        Names of the first ``n_plant`` states (:meth:`cemsim.plant.ModalPlant.matrices`: ``xi_<mode>`` are the
+        mass-normalized modal displacements, m sqrt(kg)).
     """
 
     A: np.ndarray
@@ -71,6 +74,7 @@ class DigitalLoop:
     gain: float
     delay: str
     controller: str
+    plant_states: tuple = ()
 
     @property
     def n_states(self):
@@ -95,13 +99,15 @@ class DigitalLoop:
         return control.ss(self.A, self.B, self.C, self.D, self.dt, inputs=list(self.inputs),
                           outputs=list(self.outputs), name=f"loop_{self.controller}".replace(".", "_"))
 
-    def simulate(self, d, x0=None):
+    def simulate(self, d, x0=None, return_states=False):
         """Response to the disturbance commands ``d`` (n_samples, 8) in V from the state ``x0`` (default 0).
 
         Returns
         -------
-        (Y, x_end)
-            Outputs (n_samples, n_outputs) at the samples (SI, and V for the commands) and the final state.
+        (Y, x_end) or (Y, x_end, X)
+            Outputs (n_samples, n_outputs) at the samples (the controller's measurements in in/s^2 or in/s, the
+            other plant outputs in SI, V for the commands) and the final state; with ``return_states`` also the
+            states at the samples (n_samples, n_states).
         """
         import control
 
@@ -112,12 +118,14 @@ class DigitalLoop:
             raise CemsimError("disturbance commands hold non-finite values")
         x0 = np.zeros(self.n_states) if x0 is None else np.asarray(x0, float)
         if d.shape[0] == 0:
-            return np.zeros((0, len(self.outputs))), x0
+            empty = np.zeros((0, len(self.outputs))), x0
+            return (*empty, np.zeros((0, self.n_states))) if return_states else empty
         t = np.arange(d.shape[0]) * self.dt
         res = control.forced_response(self.statespace(), T=t, U=d.T, X0=x0, return_x=True)
-        x = np.asarray(res.states)
+        x = np.asarray(res.states).reshape(self.n_states, -1)
         x_end = self.A @ x[:, -1] + self.B @ d[-1]
-        return np.asarray(res.outputs).reshape(len(self.outputs), -1).T, x_end
+        Y = np.asarray(res.outputs).reshape(len(self.outputs), -1).T
+        return (Y, x_end, x.T) if return_states else (Y, x_end)
 
 
 def _discrete_plant(plant, controller, delay, outputs):
@@ -135,10 +143,10 @@ def _discrete_plant(plant, controller, delay, outputs):
     if unknown:
         raise CemsimError(f"controller {controller.name}: signals {unknown} are not plant signals")
     outs = meas + [o for o in outputs if o not in meas]
-    A, B, C, D, _ = p.matrices(thr, outs)
+    A, B, C, D, states = p.matrices(thr, outs)
     scale = np.ones(len(outs))
     scale[:len(meas)] = 1.0 / IN  # the controller reads in/s^2 (in/s)
-    return zoh_discretize(A, B, C * scale[:, None], D * scale[:, None], dt), meas, thr, outs, dt
+    return zoh_discretize(A, B, C * scale[:, None], D * scale[:, None], dt), meas, thr, outs, dt, tuple(states)
 
 
 def digital_loop(plant, controller, *, outputs=("oss1_x", "oss1_y", "oss2_x", "oss2_y", "oss4_x", "oss4_y"),
@@ -163,7 +171,7 @@ def digital_loop(plant, controller, *, outputs=("oss1_x", "oss1_y", "oss2_x", "o
     """
     if not (np.isfinite(gain) and gain >= 0):
         raise CemsimError(f"loop gain must be a finite number >= 0, got {gain!r}")
-    (Ap, Bp, Cp, Dp), meas, thr, outs, dt = _discrete_plant(plant, controller, delay, outputs)
+    (Ap, Bp, Cp, Dp), meas, thr, outs, dt, states = _discrete_plant(plant, controller, delay, outputs)
     Kd = controller.discrete
     Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(x, float)) for x in (Kd.A, Kd.B, Kd.C, Kd.D))
     nk = Kd.nstates
@@ -188,7 +196,7 @@ def digital_loop(plant, controller, *, outputs=("oss1_x", "oss1_y", "oss2_x", "o
             xk[:, n:] = -Ck
             xk[:, :n] = -Dk @ Cy
             C[-m:], D[-m:] = xk, -Dk @ Dy
-        return DigitalLoop(A, B, C, D, dt, tuple(thr), labels, n, nk, 0, float(gain), delay, controller.name)
+        return DigitalLoop(A, B, C, D, dt, tuple(thr), labels, n, nk, 0, float(gain), delay, controller.name, states)
     # exact one-sample delay: v[k] = d[k] + gain * ud[k], ud[k+1] = u[k] = -(Ck xk[k] + Dk y[k])
     g = float(gain)
     A = np.zeros((n + nk + m, n + nk + m))
@@ -203,4 +211,4 @@ def digital_loop(plant, controller, *, outputs=("oss1_x", "oss1_y", "oss2_x", "o
     C[:len(outs), sp], C[:len(outs), sd], D[:len(outs)] = Cz, g * Dz, Dz
     C[len(outs):] = A[sd]
     D[len(outs):] = B[sd]
-    return DigitalLoop(A, B, C, D, dt, tuple(thr), labels, n, nk, m, g, delay, controller.name)
+    return DigitalLoop(A, B, C, D, dt, tuple(thr), labels, n, nk, m, g, delay, controller.name, states)
