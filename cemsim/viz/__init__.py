@@ -1,2 +1,8 @@
-"""Visualization leaves: matplotlib pictures (:mod:`cemsim.viz.plots`); nothing in the pipeline imports
-this package. matplotlib is imported lazily."""
+"""Visualization and recording leaves; nothing in the pipeline imports this package.
+
+- :mod:`cemsim.viz.plots`: matplotlib pictures (matplotlib imported lazily);
+- :mod:`cemsim.viz.scene`: 3D mesh (trimesh, GLB) and animated mode shapes in an offline meshcat page;
+- :mod:`cemsim.viz.recording`: MCAP recordings of time-domain runs for Foxglove (mcap).
+
+trimesh and meshcat (extra ``viz``) and mcap (extra ``logging``) are imported only where they are used.
+"""

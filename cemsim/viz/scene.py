@@ -1,0 +1,625 @@
+"""3D pictures of a structural model: a trimesh mesh (GLB) and animated mode shapes in an offline meshcat page.
+
+A leaf module: nothing in the pipeline imports it. trimesh and meshcat (the ``viz`` extra) are imported where they
+are used, so the rest of cemsim never needs them.
+
+- :func:`truss_mesh` / :func:`export_glb`: one merged triangle mesh of the model (struts as tubes from one
+  template cylinder placed by numpy, nodes as small icosahedra, plates and gimbals as boxes), coloured by
+  component or group. GLB is glTF: metres, +y up (the model's z axis becomes glTF's y; ``up="z"`` keeps it).
+- :func:`mode_shape_frames` / :func:`mode_shape_html`: a self-contained HTML page (meshcat's bundled three.js
+  viewer, no network) that animates mode shapes as a flip-book: every distinct frame of
+  ``xyz + sin(2 pi k / n_frames) * scale * phi`` is ONE ``LineSegments`` object and a visibility track shows one
+  frame at a time. The page replays the drawing commands in call order, so that the animation is loaded after
+  the objects it targets (meshcat 0.3.2's ``static_html`` emits them in the wrong order; see
+  ``/work/shared/notes/viz-and-logging.md``).
+- :func:`live_view`: the same drawing in a live ``meshcat.Visualizer`` (starts meshcat's local server).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["COMPONENT_COLOURS", "ModeShapeFrames", "check_scene_path", "export_glb", "live_view",
+           "mode_shape_frames", "mode_shape_html", "truss_mesh"]
+
+IN = 0.0254  # m
+
+#: RGB (0-255) of the model's components (``MemberDef.component``) in the mesh; other components get a grey.
+COMPONENT_COLOURS = {
+    "main_truss": (70, 110, 190),
+    "suspension_truss": (120, 160, 90),
+    "laser_tower": (220, 140, 40),
+    "reflector_tower": (180, 70, 160),
+    "cable": (110, 110, 110),
+}
+_NODE_COLOUR = (200, 200, 200)
+_PAYLOAD_COLOUR = (40, 40, 40)
+_OTHER_COLOUR = (150, 150, 150)
+# a 20-colour qualitative palette (the order of matplotlib's tab20) for colour_by="group"
+_PALETTE = ((31, 119, 180), (174, 199, 232), (255, 127, 14), (255, 187, 120), (44, 160, 44), (152, 223, 138),
+            (214, 39, 40), (255, 152, 150), (148, 103, 189), (197, 176, 213), (140, 86, 75), (196, 156, 148),
+            (227, 119, 194), (247, 182, 210), (127, 127, 127), (199, 199, 199), (188, 189, 34), (219, 219, 141),
+            (23, 190, 207), (158, 218, 229))
+# the mode colours of the HTML page
+_MODE_COLOURS = (0x1f77b4, 0xd62728, 0x2ca02c, 0xff7f0e, 0x9467bd, 0x8c564b, 0xe377c2, 0x17becf)
+
+SCENE_SUFFIXES = (".html", ".glb")
+
+
+def _trimesh():
+    try:
+        import trimesh
+    except ImportError as exc:
+        from cemsim.errors import CemsimError
+
+        raise CemsimError("3D meshes need trimesh: pip install 'cemsim[viz]'") from exc
+    return trimesh
+
+
+def _meshcat():
+    try:
+        import meshcat.animation
+        import meshcat.geometry
+        import meshcat.path
+        import umsgpack
+    except ImportError as exc:
+        from cemsim.errors import CemsimError
+
+        raise CemsimError("mode-shape pages need meshcat: pip install 'cemsim[viz]'") from exc
+    return meshcat, umsgpack
+
+
+def check_scene_path(out):
+    """Raise :class:`~cemsim.errors.CemsimError` unless ``out`` ends in .html or .glb and its folder is writable.
+
+    Returns the suffix (``".html"`` or ``".glb"``).
+    """
+    import os
+
+    from cemsim.errors import CemsimError
+
+    p = Path(out)
+    suffix = p.suffix.lower()
+    if suffix not in SCENE_SUFFIXES:
+        raise CemsimError(f"{out}: cannot write a 3D scene of type {suffix or '(none)'!r}; use .html (animated mode "
+                          "shapes, offline meshcat page) or .glb (glTF mesh)")
+    if p.is_dir() or not p.parent.exists() or not os.access(p.parent, os.W_OK):
+        raise CemsimError(f"cannot write {out}: {'a directory' if p.is_dir() else 'no writable folder'}")
+    return suffix
+
+
+# ------------------------------------------------------------------------------------------------------------
+# geometry helpers
+# ------------------------------------------------------------------------------------------------------------
+def _drawn_members(structure, cables):
+    """Indices of the members drawn (cables only with ``cables``) and their (a, b) node indices."""
+    kinds = np.array([m.kind for m in structure.definition.members])
+    keep = np.flatnonzero(np.ones(kinds.size, bool) if cables else kinds != "cable")
+    return keep, structure.layout.member_nodes[keep]
+
+
+def _drawn_nodes(structure, segments):
+    return np.unique(segments.ravel())
+
+
+def _node_displacement(structure, displacement):
+    """(n_nodes, 3) node translations (m) from a full DOF vector (ndof,) or None."""
+    n = structure.layout.n_nodes
+    if displacement is None:
+        return np.zeros((n, 3))
+    displacement = np.asarray(displacement, float).reshape(-1)
+    if displacement.size != structure.ndof:
+        raise ValueError(f"displacement must have one value per DOF ({structure.ndof}), got {displacement.size}")
+    return displacement[:3 * n].reshape(n, 3)
+
+
+def _frames_basis(direction):
+    """Unit vectors e1, e2 with (e1, e2, d) a right-handed orthonormal basis, for each row of ``direction``."""
+    helper = np.where(np.abs(direction[:, [2]]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    e1 = np.cross(direction, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(direction, e1)
+    return e1, e2
+
+
+def _payload_boxes(structure, xyz, payload_size_min):
+    """(centre (p, 3), extents (p, 3)) of the plates/gimbals: the spread of their attachment nodes, at least
+    ``payload_size_min`` (m) along each axis (the report gives no payload dimensions: a drawing convention)."""
+    index = {name: i for i, name in enumerate(structure.definition.node_names)}
+    centres, extents = [], []
+    for p, payload in enumerate(structure.definition.payloads):
+        attach = xyz[[index[structure.definition.aliases.get(a, a)] for a in payload.attach]]
+        centres.append(structure.payload_cg[p])
+        extents.append(np.maximum(np.ptp(attach, axis=0), payload_size_min))
+    return np.reshape(centres, (-1, 3)), np.reshape(extents, (-1, 3))
+
+
+def truss_mesh(structure, *, strut_radius=None, node_radius=None, sections=8, cables=False, colour_by="component",
+               displacement=None, payload_size_min=None):
+    """One merged triangle mesh of a model: struts as tubes, nodes as icosahedra, plates and gimbals as boxes.
+
+    The struts are one template cylinder (``trimesh.creation.cylinder``) rotated, stretched and moved to every
+    member by numpy (no Python loop over members); the mesh is built with ``process=False`` so that its vertex
+    and face counts are exactly ``n_struts * template + n_nodes * 12 + n_payloads * 8`` (20 faces per node, 12
+    per box).
+
+    Parameters
+    ----------
+    structure : cemsim.structure.StructuralModel
+        The model at equilibrium (node coordinates ``structure.xyz``, m).
+    strut_radius : float, optional
+        Tube radius (m); default 2 % of the median member length (0.2 in for the CEM's 10 in bays).
+    node_radius : float, optional
+        Node icosahedron radius (m); default twice the strut radius.
+    sections : int
+        Facets around each tube.
+    cables : bool
+        Also draw the suspension cables (long: they reach the ceiling devices).
+    colour_by : {"component", "group"}
+        Vertex colours by member component (:data:`COMPONENT_COLOURS`) or by member group (20-colour palette).
+    displacement : array_like, shape (ndof,), optional
+        Node/payload translations (m) added to the equilibrium geometry (payload rotations are not drawn).
+    payload_size_min : float, optional
+        Smallest box edge of a plate or gimbal (m); default 2 in or four strut radii, whichever is larger.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Vertices in m (model axes, z up); ``metadata`` holds the counts of struts, nodes and payloads.
+
+    Examples
+    --------
+    >>> from cemsim.structure import build_structure   # doctest: +SKIP
+    >>> mesh = truss_mesh(build_structure())           # doctest: +SKIP
+    >>> mesh.bounds / 0.0254                           # doctest: +SKIP
+    """
+    trimesh = _trimesh()
+    if colour_by not in ("component", "group"):
+        raise ValueError(f"colour_by must be 'component' or 'group', not {colour_by!r}")
+    if int(sections) < 3:
+        raise ValueError(f"sections must be at least 3, got {sections!r}")
+    xyz = structure.xyz + _node_displacement(structure, displacement)
+    keep, segments = _drawn_members(structure, cables)
+    members = [structure.definition.members[k] for k in keep]
+    a, b = xyz[segments[:, 0]], xyz[segments[:, 1]]
+    length = np.linalg.norm(b - a, axis=1)
+    if strut_radius is None:
+        strut_radius = 0.02 * float(np.median(length)) if length.size else 0.005
+    node_radius = 2.0 * strut_radius if node_radius is None else float(node_radius)
+    payload_size_min = max(4.0 * strut_radius, 2.0 * IN) if payload_size_min is None else float(payload_size_min)
+
+    parts_v, parts_f, parts_c = [], [], []
+    offset = 0
+
+    def add(vertices, faces, colours):
+        """Append a block: vertices (..., 3), faces (..., 3) local to the block, colours one RGB per vertex."""
+        nonlocal offset
+        vertices = vertices.reshape(-1, 3)
+        parts_v.append(vertices)
+        parts_f.append(faces.reshape(-1, 3) + offset)
+        parts_c.append(np.asarray(colours, np.uint8).reshape(len(vertices), 3))
+        offset += len(vertices)
+
+    # struts: template cylinder of radius 1 and height 1 along z, centred at the origin
+    if len(members):
+        tube = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=int(sections))
+        tv, tf = np.asarray(tube.vertices), np.asarray(tube.faces)
+        d = (b - a) / length[:, None]
+        e1, e2 = _frames_basis(d)
+        mid = 0.5 * (a + b)
+        V = (mid[:, None, :] + strut_radius * tv[None, :, 0, None] * e1[:, None, :]
+             + strut_radius * tv[None, :, 1, None] * e2[:, None, :] + (length[:, None] * tv[None, :, 2])[..., None]
+             * d[:, None, :])
+        F = tf[None] + (np.arange(len(members)) * len(tv))[:, None, None]  # block-local; add() shifts the block
+        if colour_by == "component":
+            per_member = np.array([COMPONENT_COLOURS.get(m.component, _OTHER_COLOUR) for m in members], np.uint8)
+        else:
+            groups = sorted({m.group for m in members})
+            code = {g: _PALETTE[k % len(_PALETTE)] for k, g in enumerate(groups)}
+            per_member = np.array([code[m.group] for m in members], np.uint8)
+        add(V, F, np.repeat(per_member, len(tv), axis=0))
+    # nodes
+    nodes = _drawn_nodes(structure, segments)
+    if nodes.size:
+        ico = trimesh.creation.icosahedron()
+        iv, jf = np.asarray(ico.vertices), np.asarray(ico.faces)
+        V = xyz[nodes][:, None, :] + node_radius * iv[None]
+        F = jf[None] + (np.arange(nodes.size) * len(iv))[:, None, None]
+        add(V, F, np.tile(_NODE_COLOUR, (nodes.size * len(iv), 1)))
+    # plates and gimbals
+    centres, extents = _payload_boxes(structure, xyz, payload_size_min)
+    n_pay = len(centres)
+    if n_pay:
+        if displacement is not None:
+            disp = np.asarray(displacement, float).reshape(-1)
+            centres = centres + np.array([disp[structure.payload_dofs(p.name)[:3]]
+                                          for p in structure.definition.payloads])
+        box = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+        bv, bf = np.asarray(box.vertices), np.asarray(box.faces)
+        V = centres[:, None, :] + extents[:, None, :] * bv[None]
+        F = bf[None] + (np.arange(n_pay) * len(bv))[:, None, None]
+        add(V, F, np.tile(_PAYLOAD_COLOUR, (n_pay * len(bv), 1)))
+    vertices = np.concatenate(parts_v) if parts_v else np.zeros((0, 3))
+    faces = np.concatenate(parts_f) if parts_f else np.zeros((0, 3), int)
+    colours = np.concatenate(parts_c) if parts_c else np.zeros((0, 3), np.uint8)
+    rgba = np.column_stack([colours, np.full(len(colours), 255, np.uint8)])
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, vertex_colors=rgba, process=False)
+    mesh.metadata.update({"model": structure.name, "units": "m", "struts": len(members), "nodes": int(nodes.size),
+                          "payloads": n_pay, "strut_radius_m": float(strut_radius),
+                          "node_radius_m": float(node_radius)})
+    return mesh
+
+
+def export_glb(structure, path, *, up="y", **mesh_options):
+    """Write the model's mesh (:func:`truss_mesh`) to a binary glTF file.
+
+    Parameters
+    ----------
+    structure : StructuralModel
+    path : str or Path
+        Output file (``.glb``).
+    up : {"y", "z"}
+        ``"y"`` (default) follows glTF's convention (+y up, metres): the model's (x, y, z) is written as
+        (x, z, -y); ``"z"`` writes the model's axes unchanged.
+    **mesh_options
+        Passed to :func:`truss_mesh` (``strut_radius``, ``cables``, ``colour_by``, ``displacement`` ...).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from cemsim.errors import CemsimError
+
+    if up not in ("y", "z"):
+        raise ValueError(f"up must be 'y' or 'z', not {up!r}")
+    path = Path(path)
+    if path.suffix.lower() != ".glb":
+        raise CemsimError(f"{path}: a glTF binary file must end in .glb")
+    mesh = truss_mesh(structure, **mesh_options)
+    if up == "y":
+        v = mesh.vertices
+        mesh.vertices = np.column_stack([v[:, 0], v[:, 2], -v[:, 1]])  # a proper rotation: windings stay
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(mesh.export(file_type="glb"))
+    except OSError as exc:
+        raise CemsimError(f"cannot write {path}: {exc}") from None
+    return path
+
+
+# ------------------------------------------------------------------------------------------------------------
+# mode shapes
+# ------------------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ModeShapeFrames:
+    """The flip-book of one mode: ``positions[j] = xyz[segments] + levels[j] * scale * phi[segments]``.
+
+    Attributes
+    ----------
+    mode_number : int
+        1-based index into :class:`cemsim.modal.Modes` (as ``cemsim modes`` lists them).
+    freq_hz : float
+    description : str
+    scale : float
+        Factor on the mass-normalized shape (m sqrt(kg)): node displacement (m) = scale * phi.
+    segments : ndarray, shape (n_members, 2)
+        Node indices of the drawn members.
+    levels : ndarray, shape (n_levels,)
+        The distinct values sin(2 pi k / n_frames) of the cycle, ascending.
+    sequence : ndarray, shape (n_frames,)
+        Level index shown in frame k (k = 0 .. n_frames - 1).
+    positions : ndarray, shape (n_levels, 2 * n_members, 3)
+        Segment end points (m) of each level, in the order of ``segments`` (a, b, a, b ...).
+    """
+
+    mode_number: int
+    freq_hz: float
+    description: str
+    scale: float
+    segments: np.ndarray
+    levels: np.ndarray
+    sequence: np.ndarray
+    positions: np.ndarray
+
+
+def _mode_shape(structure, modes, mode_number):
+    from cemsim.errors import CemsimError
+
+    if not (isinstance(mode_number, (int, np.integer)) and 1 <= mode_number <= len(modes)):
+        raise CemsimError(f"mode {mode_number!r} does not exist: the modes are 1..{len(modes)}")
+    phi = np.asarray(modes.phi[:, int(mode_number) - 1], float)
+    if phi.size != structure.ndof:
+        raise CemsimError(f"the modes have {phi.size} DOFs but the structure {structure.ndof}")
+    return phi[:3 * structure.layout.n_nodes].reshape(-1, 3)
+
+
+def auto_scale(structure, phi_nodes, nodes, fraction=0.08):
+    """Scale (m sqrt(kg)) that makes the largest node translation ``fraction`` of the model's largest extent."""
+    extent = float(np.ptp(structure.xyz[nodes], axis=0).max())
+    peak = float(np.linalg.norm(phi_nodes[nodes], axis=1).max())
+    return fraction * extent / peak if peak > 0 else 1.0
+
+
+def mode_shape_frames(structure, modes, mode_number, *, scale=None, n_frames=24, cables=False):
+    """The flip-book frames of one mode shape (see :class:`ModeShapeFrames`).
+
+    Parameters
+    ----------
+    structure : StructuralModel
+    modes : cemsim.modal.Modes
+        Modes of ``structure`` (mass-normalized ``phi``, 1/sqrt(kg)).
+    mode_number : int
+        1-based mode index.
+    scale : float, optional
+        Factor on phi (m sqrt(kg)); default: the largest node translation is 8 % of the model's extent.
+    n_frames : int
+        Frames per cycle, a multiple of 4 (so that the cycle passes through 0 and +-1).
+    cables : bool
+        Also draw the cables.
+    """
+    from cemsim.errors import CemsimError
+
+    if not (isinstance(n_frames, (int, np.integer)) and n_frames >= 4 and n_frames % 4 == 0):
+        raise CemsimError(f"n_frames must be a multiple of 4 (>= 4), got {n_frames!r}")
+    phi_nodes = _mode_shape(structure, modes, mode_number)
+    _, segments = _drawn_members(structure, cables)
+    nodes = _drawn_nodes(structure, segments)
+    if scale is None:
+        scale = auto_scale(structure, phi_nodes, nodes)
+    elif not (np.isfinite(scale) and scale != 0):
+        raise CemsimError(f"scale must be a finite non-zero number, got {scale!r}")
+    quarter = n_frames // 4
+    m = np.arange(-quarter, quarter + 1)
+    levels = np.sin(0.5 * np.pi * m / quarter)
+    k = np.arange(n_frames)
+    # sin(2 pi k / n) = sin(pi/2 * m / q) for the triangle wave m(k) = q - |((k + q) mod n) - 2q| in -q .. q
+    tri = quarter - np.abs(((k + quarter) % n_frames) - 2 * quarter)
+    sequence = tri + quarter
+    ends = segments.reshape(-1)
+    positions = structure.xyz[ends][None] + (levels * scale)[:, None, None] * phi_nodes[ends][None]
+    row = modes.table()[int(mode_number) - 1]
+    return ModeShapeFrames(int(mode_number), float(row["freq_hz"]), str(row["description"]), float(scale),
+                           segments, levels, sequence, positions)
+
+
+class _CommandRecorder:
+    """Collects meshcat drawing commands as msgpack bytes in call order (the page replays them in that order)."""
+
+    def __init__(self):
+        self.meshcat, self.umsgpack = _meshcat()
+        self.commands = []
+
+    def send(self, command):
+        self.commands.append(self.umsgpack.packb(_plain(command.lower())))
+
+    def path(self, *parts):
+        """A path under /meshcat (the scene's own objects)."""
+        return self.meshcat.path.Path(("meshcat",) + tuple(parts))
+
+    def viewer_path(self, *parts):
+        """A path of the viewer's own objects (/Grid, /Axes, /Cameras ...)."""
+        return self.meshcat.path.Path(tuple(parts))
+
+
+def _plain(value):
+    """Python scalars for msgpack (umsgpack rejects numpy scalars other than float64)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def _translation(vec):
+    T = np.eye(4)
+    T[:3, 3] = vec
+    return T
+
+
+def _scene_commands(structure, modes, mode_numbers, *, scale, n_frames, fps, cables):
+    """The drawing commands of the mode-shape page and the frames drawn."""
+    from meshcat.commands import SetAnimation, SetObject, SetProperty, SetTransform
+
+    rec = _CommandRecorder()
+    g, anim_mod = rec.meshcat.geometry, rec.meshcat.animation
+    frames = [mode_shape_frames(structure, modes, n, scale=scale, n_frames=n_frames, cables=cables)
+              for n in mode_numbers]
+    _, segments = _drawn_members(structure, cables)
+    nodes = _drawn_nodes(structure, segments)
+    body = structure.xyz[nodes]
+    centre = 0.5 * (body.min(axis=0) + body.max(axis=0))
+    extent = np.ptp(body, axis=0)
+    amplitude = max((np.abs(f.positions - f.positions[len(f.levels) // 2][None]).max() for f in frames), default=0.0)
+    step = 1.25 * (extent[2] + 2.0 * amplitude) + 0.05 * extent.max()
+    # one block per mode, stacked downwards in the order given; the whole scene centred on the origin
+    rec.send(SetProperty("visible", False, rec.viewer_path("Grid")))
+    rec.send(SetProperty("visible", False, rec.viewer_path("Axes")))
+    top = 0.5 * step * (len(frames) - 1)
+    rec.send(SetTransform(_translation(-centre + [0.0, 0.0, top]), rec.path("cemsim")))
+    reference = g.LineBasicMaterial(color=0xbbbbbb, transparent=True, opacity=0.6)
+    animation = anim_mod.Animation(default_framerate=fps)
+    ends = segments.reshape(-1)
+    for i, f in enumerate(frames):
+        block = f"mode_{f.mode_number}"
+        rec.send(SetTransform(_translation([0.0, 0.0, -i * step]), rec.path("cemsim", block)))
+        rest = structure.xyz[ends].T.astype(np.float32)
+        rec.send(SetObject(g.LineSegments(g.PointsGeometry(rest), reference), path=rec.path("cemsim", block, "rest")))
+        material = g.LineBasicMaterial(color=_MODE_COLOURS[i % len(_MODE_COLOURS)])
+        for j in range(len(f.levels)):
+            rec.send(SetObject(g.LineSegments(g.PointsGeometry(f.positions[j].T.astype(np.float32)), material),
+                               path=rec.path("cemsim", block, f"frame_{j:02d}")))
+        for j in range(len(f.levels)):
+            clip = anim_mod.AnimationFrameVisualizer(animation, rec.path("cemsim", block, f"frame_{j:02d}"), 0)
+            for k in range(n_frames + 1):
+                clip.current_frame = k
+                clip.set_property("visible", "boolean", bool(f.sequence[k % n_frames] == j))
+    camera_distance = 0.8 * max(extent[0], step * len(frames))
+    rec.send(SetProperty("position", [0.0, 0.0, float(camera_distance)],
+                         rec.viewer_path("Cameras", "default", "rotated", "<object>")))
+    rec.send(SetAnimation(animation, play=True, repetitions=1_000_000))
+    return rec.commands, frames
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#cemsim-legend {{ position: absolute; top: 8px; left: 8px; font: 13px sans-serif; background: rgba(255,255,255,0.8);
+  padding: 6px 10px; border-radius: 4px; }}
+</style></head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="cemsim-legend">{legend}</div>
+<script>{viewer_js}</script>
+<script type="application/json" id="cemsim-commands">{commands}</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var cemsimCommands = JSON.parse(document.getElementById("cemsim-commands").textContent);
+for (var i = 0; i < cemsimCommands.length; i++) {{
+  var text = atob(cemsimCommands[i]);
+  var bytes = new Uint8Array(text.length);
+  for (var j = 0; j < text.length; j++) {{ bytes[j] = text.charCodeAt(j); }}
+  viewer.handle_command_bytearray(bytes);  // in call order: objects first, then the animation
+}}
+</script>
+</body>
+</html>
+"""
+
+
+def _viewer_js():
+    import meshcat
+
+    js = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+    return js.read_text(encoding="utf-8")
+
+
+def mode_shape_html(structure, modes, mode_numbers, path, *, scale=None, n_frames=24, fps=24, cables=False):
+    """Write a self-contained HTML page (no network: meshcat's bundled viewer inlined) animating mode shapes.
+
+    Each mode is drawn in its own block, stacked from the top down in the order given, in its own colour over the
+    undeformed truss (grey): a flip-book of ``n_frames`` frames per cycle (one ``LineSegments`` object per distinct
+    frame, shown by a visibility track), all modes with the same period ``n_frames / fps`` s. The camera looks at
+    the side (x-z plane); drag to rotate, the panel on the right toggles modes and controls the animation.
+
+    Parameters
+    ----------
+    structure : StructuralModel
+    modes : cemsim.modal.Modes
+    mode_numbers : sequence of int
+        1-based mode indices (``cemsim modes`` lists them).
+    path : str or Path
+        Output ``.html`` file.
+    scale : float, optional
+        Factor on the mass-normalized shapes (m sqrt(kg)); default per mode: the largest node translation is 8 %
+        of the model's largest extent.
+    n_frames : int
+        Frames per cycle (a multiple of 4).
+    fps : float
+        Frames per second of the animation.
+    cables : bool
+        Also draw the suspension cables.
+
+    Returns
+    -------
+    (pathlib.Path, list of ModeShapeFrames)
+    """
+    from cemsim.errors import CemsimError
+
+    path = Path(path)
+    if path.suffix.lower() != ".html":
+        raise CemsimError(f"{path}: a mode-shape page must end in .html")
+    mode_numbers = [int(n) for n in mode_numbers]
+    if not mode_numbers:
+        raise CemsimError("no modes to draw")
+    if not (np.isfinite(fps) and fps > 0):
+        raise CemsimError(f"fps must be a positive number, got {fps!r}")
+    commands, frames = _scene_commands(structure, modes, mode_numbers, scale=scale, n_frames=n_frames, fps=fps,
+                                       cables=cables)
+    legend = "<br>".join(
+        f'<span style="color:#{_MODE_COLOURS[i % len(_MODE_COLOURS)]:06x}">&#9632;</span> mode {f.mode_number}: '
+        f"{f.freq_hz:.3f} Hz, {html.escape(f.description)} (peak {np.abs(f.scale) * _peak(f):.3g} m drawn)"
+        for i, f in enumerate(frames))
+    legend = (f"<b>{html.escape(structure.name)}</b>: mode shapes, top to bottom (magnified; undeformed in grey)"
+              f"<br>{legend}")
+    page = _PAGE.format(title=html.escape(f"{structure.name} mode shapes {', '.join(map(str, mode_numbers))}"),
+                        legend=legend, viewer_js=_viewer_js(),
+                        commands=json.dumps([base64.b64encode(c).decode("ascii") for c in commands]))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(page, encoding="utf-8")
+    except OSError as exc:
+        raise CemsimError(f"cannot write {path}: {exc}") from None
+    return path, frames
+
+
+def _peak(frames):
+    """Largest node translation of a mode per unit scale (m per m sqrt(kg)... i.e. max |phi| over drawn nodes)."""
+    rest = frames.positions[len(frames.levels) // 2]
+    top = frames.positions[-1]
+    return float(np.linalg.norm(top - rest, axis=1).max() / abs(frames.scale)) if frames.scale else 0.0
+
+
+def decode_page_commands(text):
+    """The drawing commands embedded in a page written by :func:`mode_shape_html`, as decoded dicts
+    (numpy arrays for the packed typed arrays). For tests and inspection."""
+    _, umsgpack = _meshcat()
+    start = text.index('<script type="application/json" id="cemsim-commands">')
+    start = text.index(">", start) + 1
+    end = text.index("</script>", start)
+    dtypes = {0x12: np.uint8, 0x15: np.int32, 0x16: np.uint32, 0x17: np.float32}  # meshcat.geometry.threejs_type
+
+    def ext(obj):
+        if isinstance(obj, umsgpack.Ext):
+            return np.frombuffer(obj.data, dtype=dtypes.get(obj.type, np.uint8))
+        if isinstance(obj, dict):
+            return {k: ext(v) for k, v in obj.items()}
+        if isinstance(obj, list):
+            return [ext(v) for v in obj]
+        return obj
+
+    return [ext(umsgpack.unpackb(base64.b64decode(c))) for c in json.loads(text[start:end])]
+
+
+def live_view(structure, modes=None, mode_numbers=(), *, scale=None, n_frames=24, fps=24, cables=False, open=True):
+    """Draw the model (and animate mode shapes) in a live meshcat viewer; returns the ``meshcat.Visualizer``.
+
+    Starts meshcat's own local server (zmq on tcp://127.0.0.1:6000, the page on http://127.0.0.1:7000/static/,
+    loopback only). With modes, the drawing is the one of :func:`mode_shape_html`; without, the mesh of
+    :func:`truss_mesh`. Not used by the tests (it needs the server and a browser).
+    """
+    import meshcat
+
+    vis = meshcat.Visualizer()
+    if open:
+        vis.open()
+    if modes is not None and len(mode_numbers):
+        commands, _ = _scene_commands(structure, modes, list(mode_numbers), scale=scale, n_frames=n_frames, fps=fps,
+                                      cables=cables)
+        for data in commands:
+            import umsgpack
+
+            cmd = umsgpack.unpackb(data)
+            vis.window.zmq_socket.send_multipart([cmd["type"].encode(), cmd.get("path", "").encode(), data])
+            vis.window.zmq_socket.recv()
+        return vis
+    g = meshcat.geometry
+    mesh = truss_mesh(structure, cables=cables)
+    colour = np.asarray(mesh.visual.vertex_colors[:, :3], np.float32) / 255.0
+    vis["cemsim"].set_object(g.TriangularMeshGeometry(mesh.vertices, mesh.faces, color=colour),
+                             g.MeshLambertMaterial(vertexColors=True))
+    return vis
