@@ -161,6 +161,36 @@ def _build_parser():
     p.add_argument("--plot", default=None, metavar="FILE", help="dwell: write the LOS histories to this image")
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("view", help="3D views: animated mode shapes (offline HTML page, meshcat) or the model "
+                                    "mesh (GLB)")
+    p.add_argument("what", choices=["modes", "model"],
+                   help="modes: mode shapes animated in a self-contained HTML page (.html) or the modes at their "
+                        "peak as meshes (.glb); model: the model as a tube mesh (.glb)")
+    _add_model(p)
+    p.add_argument("--modes", default="7,8,9", metavar="N,N,...",
+                   help="mode numbers as `cemsim modes` lists them (default 7,8,9: the first elastic modes)")
+    p.add_argument("--out", default=None, metavar="FILE", help="output .html or .glb (default modes.html / model.glb)")
+    p.add_argument("--scale", type=_positive_float, default=None, metavar="X",
+                   help="factor on the mass-normalized shapes, m sqrt(kg) (default: peak 8 %% of the model length)")
+    p.add_argument("--frames", type=int, default=24, metavar="N", help="frames per cycle, a multiple of 4 (24)")
+    p.add_argument("--fmax", type=_positive_float, default=30.0, metavar="HZ",
+                   help="modes solved up to this frequency (Hz; default 30)")
+    p.add_argument("--cables", action="store_true", help="also draw the suspension cables")
+
+    p = sub.add_parser("record", help="record a random test of a controller (350 Hz digital loop) to an MCAP file "
+                                      "for Foxglove")
+    p.add_argument("controller", metavar="NPZ_OR_NAME",
+                   help="a controller saved by `cemsim design NAME --save FILE.npz`, or a controller spec to design")
+    _add_model(p)
+    p.add_argument("--out", required=True, metavar="FILE.mcap", help="the recording to write (.mcap)")
+    p.add_argument("--duration", type=_positive_float, default=20.0, metavar="S",
+                   help="record length after 20 s of settling (s; default 20)")
+    p.add_argument("--seed", type=int, default=1, metavar="N", help="random generator seed (default 1)")
+    p.add_argument("--scene-rate", type=_nonnegative_float, default=30.0, metavar="HZ",
+                   help="rate of the deformed-truss channel /cem/truss (Hz; default 30, 0 leaves it out)")
+    p.add_argument("--magnification", type=_positive_float, default=None, metavar="X",
+                   help="factor on the truss displacements drawn (default: peak 5 %% of the model length)")
+
     p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values")
     p.add_argument("what", choices=["model", "frf", "sigma"],
                    help="model: 3D wireframe; frf: Bode plots of output/input pairs; sigma: singular values of "
@@ -660,10 +690,95 @@ def _simulate(args):
     return 0
 
 
+def _mode_list(text):
+    try:
+        numbers = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise CemsimError(f"--modes takes mode numbers separated by commas (e.g. 7,8,9), not {text!r}") from None
+    if not numbers or min(numbers) < 1:
+        raise CemsimError(f"--modes takes mode numbers >= 1 separated by commas (e.g. 7,8,9), not {text!r}")
+    return numbers
+
+
+def _view(args):
+    from cemsim.viz.scene import check_scene_path
+
+    out = args.out or ("modes.html" if args.what == "modes" else "model.glb")
+    suffix = check_scene_path(out)  # before the (slow) model
+    if args.what == "model" and suffix != ".glb":
+        raise CemsimError(f"{out}: `view model` writes a .glb mesh; animated mode shapes: `view modes --out FILE.html`")
+    numbers = _mode_list(args.modes)
+    if args.frames < 4 or args.frames % 4:
+        raise CemsimError(f"--frames must be a multiple of 4, got {args.frames}")
+    from cemsim.structure import build_structure
+    from cemsim.viz.scene import export_glb, mode_shape_html
+
+    structure = build_structure(args.model, cross_check=False)
+    if args.what == "model":
+        print(f"wrote {export_glb(structure, out, cables=args.cables)}")
+        return 0
+    from cemsim.modal import solve_modes
+
+    modes = solve_modes(structure, fmax=args.fmax)
+    if max(numbers) > len(modes):
+        raise CemsimError(f"mode {max(numbers)} does not exist below {args.fmax:g} Hz (--fmax): the modes are "
+                          f"1..{len(modes)}")
+    if suffix == ".glb":
+        path = export_glb(structure, out, modes=modes, mode_numbers=numbers, scale=args.scale, cables=args.cables)
+        print(f"wrote {path}: the model and modes {', '.join(map(str, numbers))} at their peak (meshes "
+              f"'model', {', '.join(f'mode_{n}' for n in numbers)})")
+        return 0
+    path, frames = mode_shape_html(structure, modes, numbers, out, scale=args.scale, n_frames=args.frames,
+                                   cables=args.cables)
+    for f in frames:
+        print(f"mode {f.mode_number:>3}: {f.freq_hz:7.3f} Hz  {f.description}  (scale {f.scale:.4g} m sqrt(kg))")
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, offline)")
+    return 0
+
+
+def _record(args):
+    from cemsim.viz.recording import check_mcap_path
+
+    check_mcap_path(args.out)  # before the (slow) model
+    from cemsim.control.evaluate import evaluation_plant
+    from cemsim.control.saved import controller_from
+    from cemsim.modal import solve_modes
+    from cemsim.openloop import open_loop_rms
+    from cemsim.structure import build_structure
+    from cemsim.timedomain import random_test
+    from cemsim.viz.recording import write_mcap
+
+    controller = controller_from(args.controller, modes=None)  # a bad file fails before the model is built
+    structure = build_structure(args.model)
+    modes = solve_modes(structure)
+    if controller is None:
+        controller = controller_from(args.controller, modes=modes)
+    plant = evaluation_plant(modes, controller.plant, controller.layout)
+    mode_shapes = None
+    if controller.plant == "damped":  # the plant's modal coordinates belong to the damped structure's shapes
+        import numpy as np
+
+        from cemsim.plant.build import damped_modal_data
+
+        mode_shapes = damped_modal_data(structure, controller.layout)[2][:, np.asarray(plant.mode_numbers) - 1]
+    intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
+    r = random_test(plant, controller, intensity, duration_s=args.duration, seed=args.seed, keep_history=True)
+    written = write_mcap(args.out, r, structure, modes, mode_shapes=mode_shapes, scene_rate_hz=args.scene_rate,
+                         magnification=args.magnification,
+                         metadata={"model": structure.name, "plant": plant.source})
+    print(f"Random test of {controller.name}: {r.duration_s:g} s at 350 Hz (after {r.settle_s:g} s), seed {r.seed}; "
+          f"RMS LOS oss1x {r.rms_arcsec['oss1x']:.2f} arc-sec")
+    for topic, info in written["topics"].items():
+        extra = f", x{info['magnification']:.4g} magnified" if "magnification" in info else ""
+        print(f"  {topic:<24} {info['messages']:>7} messages  {info['units']}{extra}")
+    print(f"wrote {written['path']} ({written['bytes'] / 1e6:.1f} MB, zstd)")
+    return 0
+
+
 _COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
-             "dampers": _dampers, "plot": _plot}
+             "dampers": _dampers, "plot": _plot, "view": _view, "record": _record}
 
 
 def main(argv=None):

@@ -256,8 +256,8 @@ def truss_mesh(structure, *, strut_radius=None, node_radius=None, sections=8, ca
     return mesh
 
 
-def export_glb(structure, path, *, up="y", **mesh_options):
-    """Write the model's mesh (:func:`truss_mesh`) to a binary glTF file.
+def export_glb(structure, path, *, up="y", modes=None, mode_numbers=(), scale=None, **mesh_options):
+    """Write the model's mesh (:func:`truss_mesh`) to a binary glTF file; with modes, also each mode at its peak.
 
     Parameters
     ----------
@@ -267,8 +267,13 @@ def export_glb(structure, path, *, up="y", **mesh_options):
     up : {"y", "z"}
         ``"y"`` (default) follows glTF's convention (+y up, metres): the model's (x, y, z) is written as
         (x, z, -y); ``"z"`` writes the model's axes unchanged.
+    modes : cemsim.modal.Modes, optional
+        With ``mode_numbers``: the file holds the mesh ``model`` and one mesh ``mode_<n>`` per mode, displaced by
+        ``scale * phi`` (default scale as :func:`mode_shape_frames`).
+    mode_numbers : sequence of int
+        1-based mode indices.
     **mesh_options
-        Passed to :func:`truss_mesh` (``strut_radius``, ``cables``, ``colour_by``, ``displacement`` ...).
+        Passed to :func:`truss_mesh` (``strut_radius``, ``cables``, ``colour_by`` ...).
 
     Returns
     -------
@@ -276,18 +281,30 @@ def export_glb(structure, path, *, up="y", **mesh_options):
     """
     from cemsim.errors import CemsimError
 
+    trimesh = _trimesh()
     if up not in ("y", "z"):
         raise ValueError(f"up must be 'y' or 'z', not {up!r}")
     path = Path(path)
     if path.suffix.lower() != ".glb":
         raise CemsimError(f"{path}: a glTF binary file must end in .glb")
-    mesh = truss_mesh(structure, **mesh_options)
-    if up == "y":
-        v = mesh.vertices
-        mesh.vertices = np.column_stack([v[:, 0], v[:, 2], -v[:, 1]])  # a proper rotation: windings stay
+    meshes = {"model": truss_mesh(structure, **mesh_options)}
+    if modes is not None:
+        radius = meshes["model"].metadata["strut_radius_m"]
+        for n in mode_numbers:
+            f = mode_shape_frames(structure, modes, int(n), scale=scale, n_frames=4,
+                                  cables=mesh_options.get("cables", False))
+            phi = np.asarray(modes.phi[:, int(n) - 1], float)
+            meshes[f"mode_{int(n)}"] = truss_mesh(structure, displacement=f.scale * phi,
+                                                  **{"strut_radius": radius, **mesh_options})
+    for mesh in meshes.values():
+        if up == "y":
+            v = mesh.vertices
+            mesh.vertices = np.column_stack([v[:, 0], v[:, 2], -v[:, 1]])  # a proper rotation: windings stay
+    data = (meshes["model"].export(file_type="glb") if len(meshes) == 1
+            else trimesh.Scene(meshes).export(file_type="glb"))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(mesh.export(file_type="glb"))
+        path.write_bytes(data)
     except OSError as exc:
         raise CemsimError(f"cannot write {path}: {exc}") from None
     return path

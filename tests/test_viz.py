@@ -1,0 +1,332 @@
+"""3D scenes (trimesh GLB, offline meshcat mode-shape page) and MCAP recordings: numbers, not just files.
+
+The small free truss of conftest (20 bays of 10 in, no payloads) carries the geometry checks; the CEM model (session
+fixtures) the payload boxes and the recording of a real digital-loop run.
+"""
+
+import math
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import FREE_TRUSS_TOML
+
+from cemsim.cli import main
+
+trimesh = pytest.importorskip("trimesh")
+pytest.importorskip("meshcat")
+pytest.importorskip("mcap")
+
+from cemsim.viz import recording, scene  # noqa: E402
+
+IN = 0.0254
+ARCSEC = math.pi / 180.0 / 3600.0
+
+
+def _counts(structure, n_struts, n_payloads, sections=8):
+    tube = trimesh.creation.cylinder(radius=1.0, height=1.0, sections=sections)
+    ico = trimesh.creation.icosahedron()
+    box = trimesh.creation.box()
+    n_nodes = structure.layout.n_nodes
+    return (n_struts * len(tube.vertices) + n_nodes * len(ico.vertices) + n_payloads * len(box.vertices),
+            n_struts * len(tube.faces) + n_nodes * len(ico.faces) + n_payloads * len(box.faces))
+
+
+# ------------------------------------------------------------------------------------------------------------
+# mesh and GLB
+# ------------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("up", ["z", "y"])
+def test_glb_loads_back_with_the_counts_and_the_model_extent_in_metres(free_truss, tmp_path, up):
+    path = scene.export_glb(free_truss, tmp_path / "truss.glb", up=up)
+    mesh = trimesh.load(path, force="mesh", process=False)
+    n_v, n_f = _counts(free_truss, len(free_truss.definition.members), 0)
+    assert mesh.vertices.shape == (n_v, 3)
+    assert mesh.faces.shape == (n_f, 3)
+    # the free truss: 20 bays of 10 in along x, 10 in square section; tubes and nodes stick out by <= node radius
+    xyz = free_truss.xyz
+    assert np.allclose(np.ptp(xyz, axis=0) / IN, [200.0, 10.0, 10.0], rtol=0, atol=1e-9)
+    radius = scene.truss_mesh(free_truss).metadata["node_radius_m"]
+    expected = np.array([xyz.min(axis=0), xyz.max(axis=0)])
+    if up == "y":  # glTF axes: (x, z, -y)
+        expected = np.array([[expected[0, 0], expected[0, 2], -expected[1, 1]],
+                             [expected[1, 0], expected[1, 2], -expected[0, 1]]])
+    assert np.all(mesh.bounds[0] <= expected[0] + 1e-6) and np.all(mesh.bounds[0] >= expected[0] - radius - 1e-6)
+    assert np.all(mesh.bounds[1] >= expected[1] - 1e-6) and np.all(mesh.bounds[1] <= expected[1] + radius + 1e-6)
+    colours = {tuple(c) for c in np.asarray(mesh.visual.vertex_colors)[:, :3]}
+    assert scene.COMPONENT_COLOURS["main_truss"] in colours
+
+
+def test_mesh_of_the_cem_has_tubes_nodes_and_payload_boxes(cem_structure):
+    mesh = scene.truss_mesh(cem_structure)
+    struts = sum(m.kind != "cable" for m in cem_structure.definition.members)
+    assert mesh.metadata["struts"] == struts
+    assert mesh.metadata["payloads"] == len(cem_structure.definition.payloads) == 7
+    n_v, n_f = _counts(cem_structure, struts, 7)
+    # the cable nodes are not drawn without cables
+    n_cable_nodes = sum(c == "cable" for c in cem_structure.definition.node_component)
+    n_v -= n_cable_nodes * 12
+    n_f -= n_cable_nodes * 20
+    assert mesh.vertices.shape[0] == n_v and mesh.faces.shape[0] == n_f
+    assert mesh.is_winding_consistent
+    # the gimbals hang 20 in below the main truss (cg at z = -20 in): their boxes reach below it
+    body = cem_structure.xyz[np.array(cem_structure.definition.node_component) != "cable"]
+    assert mesh.bounds[0, 2] < body[:, 2].min() - 10 * IN
+    assert np.allclose(mesh.bounds[1, 0] / IN, 620.0, atol=0.5)  # truss length 620 in
+
+
+def test_glb_with_modes_holds_one_mesh_per_mode_displaced_by_scale_phi(free_truss, free_truss_modes, tmp_path):
+    path = scene.export_glb(free_truss, tmp_path / "modes.glb", up="z", modes=free_truss_modes, mode_numbers=[7],
+                            scale=0.5)
+    loaded = trimesh.load(path, process=False)
+    assert set(loaded.geometry) == {"model", "mode_7"}
+    phi = free_truss_modes.phi[:3 * free_truss.layout.n_nodes, 6].reshape(-1, 3)
+    shift = loaded.geometry["mode_7"].vertices - loaded.geometry["model"].vertices
+    # the node icosahedra follow their node: their vertices move by exactly 0.5 phi of the node
+    n_strut_vertices = len(free_truss.definition.members) * len(trimesh.creation.cylinder(1, 1, sections=8).vertices)
+    node_shift = shift[n_strut_vertices:].reshape(free_truss.layout.n_nodes, 12, 3)
+    assert np.allclose(node_shift, 0.5 * phi[:, None, :], rtol=0, atol=1e-6)
+
+
+# ------------------------------------------------------------------------------------------------------------
+# mode-shape frames and the offline page
+# ------------------------------------------------------------------------------------------------------------
+def test_mode_frames_equal_xyz_plus_sine_times_scale_phi(free_truss, free_truss_modes):
+    n_frames, s = 8, 0.3
+    f = scene.mode_shape_frames(free_truss, free_truss_modes, 7, scale=s, n_frames=n_frames)
+    ends = f.segments.reshape(-1)
+    phi = free_truss_modes.phi[:3 * free_truss.layout.n_nodes, 6].reshape(-1, 3)
+    assert f.levels.size == n_frames // 2 + 1
+    for k in range(n_frames):
+        expected = free_truss.xyz[ends] + math.sin(2 * math.pi * k / n_frames) * s * phi[ends]
+        assert np.allclose(f.positions[f.sequence[k]], expected, rtol=0, atol=1e-12)
+    assert f.freq_hz == pytest.approx(free_truss_modes.freq_hz[6], rel=1e-12)
+
+
+def test_default_scale_makes_the_peak_8_percent_of_the_length(free_truss, free_truss_modes):
+    f = scene.mode_shape_frames(free_truss, free_truss_modes, 8)
+    peak = np.linalg.norm(f.positions[-1] - f.positions[len(f.levels) // 2], axis=1).max()
+    assert peak == pytest.approx(0.08 * 200 * IN, rel=1e-9)
+
+
+def test_html_is_self_contained_and_holds_the_frames_and_the_animation(free_truss, free_truss_modes, tmp_path):
+    n_frames, s = 8, 0.3
+    path, frames = scene.mode_shape_html(free_truss, free_truss_modes, [7, 8], tmp_path / "modes.html", scale=s,
+                                         n_frames=n_frames)
+    text = path.read_text(encoding="utf-8")
+    assert "https://" not in text
+    assert set(re.findall(r"http://[^\s\"'<>)]+", text)) <= {"http://www.w3.org/1999/xhtml"}
+    assert not re.search(r"<script[^>]+src=|<link[^>]+href=", text)
+    assert "MeshCat.Viewer" in text and "mode 7" in text and "mode 8" in text
+    commands = scene.decode_page_commands(text)
+    types = [c["type"] for c in commands]
+    assert types.count("set_animation") == 1
+    assert types.index("set_animation") > max(i for i, t in enumerate(types) if t == "set_object")
+    objects = {c["path"]: c["object"] for c in commands if c["type"] == "set_object"}
+    for f in frames:
+        for j in range(len(f.levels)):
+            obj = objects[f"/meshcat/cemsim/mode_{f.mode_number}/frame_{j:02d}"]
+            assert obj["object"]["type"] == "LineSegments"
+            packed = obj["geometries"][0]["data"]["attributes"]["position"]["array"]
+            assert np.allclose(packed.reshape(-1, 3), f.positions[j], rtol=0, atol=1e-6)  # float32
+    tracks = {a["path"]: a["clip"]["tracks"][0] for a in commands[types.index("set_animation")]["animations"]}
+    f = frames[1]
+    for j in range(len(f.levels)):
+        track = tracks[f"/meshcat/cemsim/mode_8/frame_{j:02d}"]
+        assert track["name"] == ".visible" and track["type"] == "boolean"
+        shown = [key["time"] for key in track["keys"] if key["value"]]
+        assert shown == [k for k in range(n_frames + 1) if f.sequence[k % n_frames] == j]
+
+
+def test_bad_mode_numbers_and_frame_counts_are_clear_errors(free_truss, free_truss_modes, tmp_path):
+    from cemsim.errors import CemsimError
+
+    with pytest.raises(CemsimError, match="does not exist"):
+        scene.mode_shape_frames(free_truss, free_truss_modes, len(free_truss_modes) + 1)
+    with pytest.raises(CemsimError, match="multiple of 4"):
+        scene.mode_shape_frames(free_truss, free_truss_modes, 7, n_frames=6)
+    with pytest.raises(CemsimError, match=r"\.html"):
+        scene.mode_shape_html(free_truss, free_truss_modes, [7], tmp_path / "x.htm")
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="no chromium binary (Debian package 'chromium')")
+def test_headless_chromium_draws_the_modes(free_truss, free_truss_modes, tmp_path):
+    path, _ = scene.mode_shape_html(free_truss, free_truss_modes, [7, 8], tmp_path / "modes.html", n_frames=8)
+    png = tmp_path / "shot.png"
+    profile = tmp_path / "profile"
+    profile.mkdir()
+    subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+                    "--disable-quic", "--no-first-run", "--disable-background-networking",
+                    "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
+                    "--window-size=800,600", "--virtual-time-budget=2000", f"--screenshot={png}", path.as_uri()],
+                   check=True, capture_output=True, timeout=120)
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    red = (pixels[..., 0] > 150) & (pixels[..., 1] < 90) & (pixels[..., 2] < 90)  # mode 8 is drawn in red
+    assert red.sum() > 100
+
+
+# ------------------------------------------------------------------------------------------------------------
+# MCAP
+# ------------------------------------------------------------------------------------------------------------
+def _history(structure, modes, n=120, seed=3):
+    rng = np.random.default_rng(seed)
+    numbers = np.arange(7, 12)
+    return {"t": np.arange(n) / 350.0, "los": rng.normal(size=(n, 6)) * 30, "u": rng.normal(size=(n, 8)) * 0.1,
+            "d": rng.normal(size=(n, 8)) * 0.4, "los_names": ("oss1_x", "oss1_y", "oss2_x", "oss2_y", "oss4_x",
+                                                                "oss4_y"),
+            "u_names": tuple(f"u_thruster_{j}" for j in range(1, 9)), "meas": rng.normal(size=(n, 8)) * 20,
+            "meas_names": tuple(f"accel_{j}" for j in range(1, 9)), "xi": rng.normal(size=(n, 5)) * 1e-4,
+            "mode_numbers": numbers}
+
+
+def test_mcap_round_trip_equals_the_written_arrays(cem_structure, cem_modes, tmp_path):
+    h = _history(cem_structure, cem_modes)
+    out = recording.write_mcap(tmp_path / "run.mcap", h, cem_structure, cem_modes, scene_rate_hz=50.0,
+                               magnification=100.0)
+    back = recording.read_mcap(out["path"])
+    ch = back.channels
+    assert np.array_equal(ch["/cem/los"]["time_s"], h["t"])
+    assert np.array_equal(ch["/cem/los"]["log_time_ns"], np.round(h["t"] * 1e9).astype(np.int64))
+    for k, name in enumerate(h["los_names"]):
+        assert np.array_equal(ch["/cem/los"][name], h["los"][:, k])
+    for j in range(8):
+        assert np.array_equal(ch["/cem/thruster_commands"][f"thruster_{j + 1}"], h["u"][:, j])
+        assert np.array_equal(ch["/cem/disturbance"][f"thruster_{j + 1}"], h["d"][:, j])
+        assert np.array_equal(ch["/cem/accelerometers"][f"accel_{j + 1}"], h["meas"][:, j])
+    assert back.units == {"/cem/los": "arc-sec", "/cem/thruster_commands": "V", "/cem/disturbance": "V",
+                          "/cem/accelerometers": "in/s^2", "/cem/truss": "m"}
+    assert back.metadata["cemsim"]["scene_magnification"] == "100.0"
+    # the truss: 50 Hz picks of the 350 Hz record (every 7th sample), node = xyz + 100 * phi @ xi
+    sc = back.scene
+    picks = np.arange(0, 120, 7)
+    assert np.array_equal(sc["log_time_ns"], np.round(h["t"][picks] * 1e9).astype(np.int64))
+    assert set(sc["line_types"].values()) == {recording.LINE_LIST}
+    phi = cem_modes.phi[:3 * cem_structure.layout.n_nodes, 6:11].reshape(-1, 3, 5)
+    for comp, nodes, local, _ in recording._scene_parts(cem_structure):
+        expected = cem_structure.xyz[nodes][None] + 100.0 * np.einsum("nam,km->kna", phi[nodes], h["xi"][picks])
+        assert np.allclose(sc["points"][comp], expected, rtol=0, atol=1e-6)  # written to 1e-6 m
+        assert np.array_equal(sc["indices"][comp], local)
+    # the members drawn: every non-cable member once
+    n_segments = sum(len(ix) for ix in sc["indices"].values())
+    assert n_segments == sum(m.kind != "cable" for m in cem_structure.definition.members)
+
+
+def test_schemas_validate_the_messages(cem_structure, cem_modes):
+    sink = recording.MemorySink()
+    recording.record(_history(cem_structure, cem_modes, n=30), sink, cem_structure, cem_modes, scene_rate_hz=35.0)
+    assert sink.schemas["/cem/truss"][0] == "foxglove.SceneUpdate"
+    try:
+        import jsonschema
+    except ImportError:  # structural check: every required key of the schema is in every message
+        jsonschema = None
+    for topic, (_, schema) in sink.schemas.items():
+        messages = [m for _, m in sink.messages[topic]]
+        assert messages
+        if jsonschema is not None:
+            jsonschema.Draft7Validator.check_schema(schema)
+            validator = jsonschema.Draft7Validator(schema)
+            for m in messages:
+                validator.validate(m)
+        else:
+            for m in messages:
+                assert set(schema["required"]) <= set(m)
+        if topic != "/cem/truss":
+            assert schema["properties"]["oss1_x" if topic == "/cem/los" else "time_s"]["description"]
+    bad = dict(sink.messages["/cem/los"][0][1], oss1_x="1.0")
+    if jsonschema is not None:
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, sink.schemas["/cem/los"][1])
+
+
+def test_fullsim_result_is_recorded_in_report_units(tmp_path):
+    from cemsim.errors import CemsimError
+    from cemsim.fullsim import DEFAULT_OUTPUTS, SimulationResult
+
+    n = 20
+    rng = np.random.default_rng(0)
+    outputs = rng.normal(size=(n, len(DEFAULT_OUTPUTS)))
+    forces = rng.normal(size=(n, 8))
+    result = SimulationResult(np.arange(n) / 350.0, outputs, DEFAULT_OUTPUTS, forces, "modal")
+    out = recording.write_mcap(tmp_path / "full.mcap", result)
+    back = recording.read_mcap(out["path"]).channels
+    assert np.allclose(back["/cem/accelerometers"]["accel_3"], outputs[:, 2] / IN, rtol=1e-15, atol=0)
+    assert np.allclose(back["/cem/los"]["oss2_y"], outputs[:, 11] / ARCSEC, rtol=1e-15, atol=0)
+    assert np.array_equal(back["/cem/thruster_forces"]["thruster_8"], forces[:, 7])
+    with pytest.raises(CemsimError, match="no modal displacements"):
+        recording.record(result, recording.NullSink(), structure=object())
+
+
+def test_random_test_history_records_with_its_modal_displacements(cem_structure, cem_modes):
+    """A real 350 Hz loop run: its LOS history is the plant's c_disp @ xi (the modal states kept), and it records."""
+    from cemsim.control import build_controller
+    from cemsim.control.evaluate import evaluation_plant
+    from cemsim.timedomain import random_test
+
+    controller = build_controller("h2-a1.4", cem_modes)
+    plant = evaluation_plant(cem_modes, controller.plant, controller.layout)
+    r = random_test(plant, controller, 0.18, duration_s=1.0, settle_s=0.5, seed=2, keep_history=True)
+    h = r.history
+    rows = [plant.outputs.index(name) for name in h["los_names"]]
+    assert np.allclose(h["xi"] @ plant.c_disp[rows].T / ARCSEC, h["los"], rtol=0, atol=1e-9 * np.abs(h["los"]).max())
+    sink = recording.MemorySink()
+    written = recording.record(r, sink, cem_structure, cem_modes)
+    assert written["/cem/los"]["messages"] == 350 and written["/cem/truss"]["messages"] == 30
+    assert sink.meta["cemsim"]["controller"] == controller.name
+
+
+# ------------------------------------------------------------------------------------------------------------
+# CLI
+# ------------------------------------------------------------------------------------------------------------
+def _run(argv, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["view", "modes", "--out", "{tmp}/modes.png"], "cannot write a 3D scene of type '.png'"),
+    (["view", "model", "--out", "{tmp}/model.html"], "writes a .glb"),
+    (["view", "modes", "--modes", "7,x", "--out", "{tmp}/m.html"], "--modes takes mode numbers"),
+    (["view", "modes", "--modes", "0", "--out", "{tmp}/m.html"], "--modes takes mode numbers >= 1"),
+    (["view", "modes", "--frames", "6", "--out", "{tmp}/m.html"], "multiple of 4"),
+    (["view", "modes", "--out", "{tmp}/missing/m.html"], "no writable folder"),
+    (["record", "h2-a1.4", "--out", "{tmp}/run.txt"], "must end in .mcap"),
+    (["record", "h2-a1.4", "--out", "{tmp}/missing/run.mcap"], "no writable folder"),
+    (["record", "{tmp}/missing.npz", "--out", "{tmp}/run.mcap"], "no such file"),
+    (["record", "no-such-controller", "--out", "{tmp}/run.mcap"], "no such controller file"),
+])
+def test_cli_bad_input_exits_2_before_building_the_model(argv, message, tmp_path, capsys, monkeypatch):
+    import cemsim.structure
+
+    def no_build(*args, **kwargs):
+        raise AssertionError("the model was built before the input was checked")
+
+    monkeypatch.setattr(cemsim.structure, "build_structure", no_build)
+    code, out, err = _run([a.format(tmp=tmp_path) for a in argv], capsys)
+    assert code == 2
+    assert message in err and err.startswith("cemsim: error:") and err.count("\n") == 1
+
+
+def test_cli_argument_errors_exit_2(tmp_path, capsys):
+    code, _, err = _run(["record", "h2-a1.4", "--out", str(tmp_path / "r.mcap"), "--duration", "-1"], capsys)
+    assert code == 2 and "--duration" in err
+    code, _, err = _run(["record", "h2-a1.4"], capsys)
+    assert code == 2 and "--out" in err
+
+
+def test_cli_view_writes_the_page_and_the_mesh(tmp_path, capsys):
+    model = tmp_path / "free.toml"
+    model.write_text(FREE_TRUSS_TOML, encoding="utf-8")
+    code, out, _ = _run(["view", "modes", "--model", str(model), "--modes", "7,8", "--frames", "8", "--fmax", "120",
+                         "--out", str(tmp_path / "m.html")], capsys)
+    assert code == 0 and "mode   7" in out
+    assert len(scene.decode_page_commands((tmp_path / "m.html").read_text())) > 10
+    code, out, _ = _run(["view", "model", "--model", str(model), "--out", str(tmp_path / "m.glb")], capsys)
+    assert code == 0
+    assert trimesh.load(tmp_path / "m.glb", force="mesh").vertices.shape[0] > 0
