@@ -585,7 +585,7 @@ def mode_shape_html(structure, modes, mode_numbers, path, *, scale=None, n_frame
 
 
 def _peak(frames):
-    """Largest node translation of a mode per unit scale (m per m sqrt(kg)... i.e. max |phi| over drawn nodes)."""
+    """Largest node translation of a mode per unit scale: max |phi| over the drawn nodes (1/sqrt(kg))."""
     rest = frames.positions[len(frames.levels) // 2]
     top = frames.positions[-1]
     return float(np.linalg.norm(top - rest, axis=1).max() / abs(frames.scale)) if frames.scale else 0.0
