@@ -50,6 +50,7 @@ def test_reproduce_writes_report_results_and_picture(reproduction):
     groups = results["whatif_groups"]["cases"]
     assert groups[0]["dampers"] == 60 and all(g["dampers"] < 60 for g in groups[1:])
     assert "## 11. Damper what-if" in report
+    assert (reproduction / "modes.html").stat().st_size > 100_000 and "(modes.html)" in report
 
 
 def test_plot_model_cli(tmp_path, capsys):
