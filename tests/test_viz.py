@@ -164,8 +164,17 @@ def test_headless_chromium_draws_the_modes(free_truss, free_truss_modes, tmp_pat
     from PIL import Image
 
     pixels = np.asarray(Image.open(png).convert("RGB")).astype(int)
-    red = (pixels[..., 0] > 150) & (pixels[..., 1] < 90) & (pixels[..., 2] < 90)  # mode 8 is drawn in red
-    assert red.sum() > 100
+    r, b = pixels[..., 0], pixels[..., 2]
+    drawing = np.zeros(r.shape, bool)
+    drawing[100:] = True  # below the legend panel (whose colour squares must not count)
+    # the viewer's background is a blue gradient (B well above R): the truss lines (grey and the mode colours)
+    # are where R comes near B; mode 8's block (red, the lower one) is where R exceeds B
+    lines = drawing & (r >= b - 20)
+    reddish = drawing & (r > b + 10)
+    assert lines.sum() > 1000
+    assert reddish.sum() > 500
+    rows_lines, rows_red = np.nonzero(lines)[0], np.nonzero(reddish)[0]
+    assert rows_red.min() > rows_lines.min() + 50  # two blocks, mode 8 below mode 7
 
 
 # ------------------------------------------------------------------------------------------------------------
