@@ -26,6 +26,18 @@ LBF = 4.4482216152605  # N
 LB = 0.45359237  # kg
 
 
+def run_cli(argv, capsys):
+    """Run the CLI in-process: (exit status, stdout, stderr); argparse's SystemExit counts as a status."""
+    from cemsim.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 def build(raw, name="test"):
     """Load a model dictionary and build its structural model (static equilibrium and matrices)."""
     return build_structure(model_from_dict(copy.deepcopy(raw), file=f"<{name}>"))

@@ -7,9 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import FREE_TRUSS_TOML
-
-from cemsim.cli import main
+from conftest import FREE_TRUSS_TOML, run_cli
 
 # A 10-lb mass on a 40-in cable (4 elements) of negligible mass, in inches and pounds.
 PENDULUM_TOML = """\
@@ -36,14 +34,7 @@ device = { id = 10, stiffness = 5.0, lateral_stiffness = 1e6, mass = 1e-3 }
 """
 
 
-def run(argv, capsys):
-    """Run the CLI in-process: (exit status, stdout, stderr); argparse's SystemExit counts as a status."""
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
+run = run_cli
 
 
 @pytest.fixture

@@ -14,6 +14,7 @@ import json
 import control
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from cemsim.cli import main
 from cemsim.errors import CemsimError, ModelFileError
@@ -299,9 +300,5 @@ def test_simulate_cli_runs_a_saved_controller(tmp_path, a14, capsys):
     (["simulate", "h2-a1.4", "--test", "bogus"], "invalid choice"),
 ])
 def test_simulate_cli_bad_input_exits_2(argv, words, capsys):
-    try:
-        code = main(argv)
-    except SystemExit as exc:  # argparse's own errors
-        code = exc.code
-    out, err = capsys.readouterr()
+    code, out, err = run_cli(argv, capsys)
     assert code == 2 and words in err and "Traceback" not in err

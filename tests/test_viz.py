@@ -11,9 +11,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import FREE_TRUSS_TOML
-
-from cemsim.cli import main
+from conftest import FREE_TRUSS_TOML, run_cli
 
 trimesh = pytest.importorskip("trimesh")
 pytest.importorskip("meshcat")
@@ -289,13 +287,7 @@ def test_random_test_history_records_with_its_modal_displacements(cem_structure,
 # ------------------------------------------------------------------------------------------------------------
 # CLI
 # ------------------------------------------------------------------------------------------------------------
-def _run(argv, capsys):
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
+_run = run_cli
 
 
 @pytest.mark.parametrize("argv, message", [

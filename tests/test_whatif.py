@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from conftest import run_cli
 
 from cemsim.cli import main
 from cemsim.errors import CemsimError
@@ -100,11 +101,7 @@ def test_bad_what_if_input():
     (["whatif", "bogus"], "invalid choice"),
 ])
 def test_whatif_cli_bad_input_exits_2(argv, words, capsys):
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
+    code, _, err = run_cli(argv, capsys)
     assert code == 2 and words in err and "Traceback" not in err
 
 
