@@ -114,7 +114,7 @@ def _named_modes(modes):
 def run_case(structure, modes, case, intensity, filter_order=4):
     """Evaluate one case (banded MSE + open-loop covariance); a JSON-ready dict."""
     from cemsim.openloop import _los_rms
-    from cemsim.plant.build import build_plant, damped_modal_data, track_modes
+    from cemsim.plant.build import DEFAULT_DAMPING, build_plant, damped_modal_data, track_modes
 
     freq, zeta, phi = damped_modal_data(structure, case.layout, case.properties)
     tracked = track_modes(structure, phi, modes)
@@ -123,7 +123,7 @@ def run_case(structure, modes, case, intensity, filter_order=4):
     for j, i in enumerate(tracked):
         rm = named.get(int(i))
         if rm in DOMINANT:
-            added[str(rm)] = 100.0 * (float(zeta[j]) - 0.001)
+            added[str(rm)] = 100.0 * (float(zeta[j]) - DEFAULT_DAMPING)  # zeta = inherent 0.1 % + MSE
     plant = build_plant(structure, freq, zeta, phi, source=f"what-if {case.label}")
     rms = _los_rms(plant, intensity, filter_order)
     return {"label": case.label, "layout": case.layout.name, "dampers": len(case.layout.members),
