@@ -504,6 +504,9 @@ def reproduce(out="reproduction", progress=True, model=None):
         sigma = plot_sigma(plants, out / "sigma.png").name
         lines += ["", "Singular values of the thrusters -> LOS and thrusters -> accelerometers responses, undamped "
                   "and damped (report Figs. 2.24-2.27, 4.21-4.25 style):", "", f"![sigma]({sigma})"]
+    except Exception as exc:  # a picture must not stop the report
+        lines += ["", f"(model picture not drawn: {exc})"]
+    try:
         from cemsim.viz.scene import mode_shape_html
 
         page, _frames = mode_shape_html(structure, modes, [7, 8, 9, 10, 11, 20], out / "modes.html")
@@ -511,8 +514,10 @@ def reproduce(out="reproduction", progress=True, model=None):
         lines += ["", f"The first six elastic modes animated in 3D (offline page, meshcat's viewer): [{name}]({name}) "
                   "(`cemsim view modes`); a recording of a random test for Foxglove: "
                   "`cemsim record h2-a1.4 --out a14.mcap`."]
+    except ImportError as exc:
+        lines += ["", f"(3D mode page not written: {exc}; `python -m pip install \".[viz]\"` adds trimesh and meshcat)"]
     except Exception as exc:  # a picture must not stop the report
-        lines += ["", f"(model picture not drawn: {exc})"]
+        lines += ["", f"(3D mode page not written: {exc})"]
     elapsed = time.perf_counter() - start
     lines += ["", f"Run time {elapsed:.1f} s."]
     steps.close()
