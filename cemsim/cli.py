@@ -598,13 +598,30 @@ def _design(args):
     return 0
 
 
-def _simulate(args):
-    from cemsim.control.evaluate import REPORT, evaluation_plant
+def _loop_setup(args):
+    """The structure, its modes, the controller (``args.controller``: saved .npz or a spec), its evaluation plant
+    and the calibrated disturbance intensity, for the time-domain commands; a bad controller file fails before the
+    (slow) model is built."""
+    from cemsim.control.evaluate import evaluation_plant
     from cemsim.control.saved import controller_from
     from cemsim.modal import solve_modes
     from cemsim.openloop import open_loop_rms
     from cemsim.structure import build_structure
+
+    controller = controller_from(args.controller, modes=None)
+    structure = build_structure(args.model)
+    modes = solve_modes(structure)
+    if controller is None:
+        controller = controller_from(args.controller, modes=modes)
+    plant = evaluation_plant(modes, controller.plant, controller.layout)
+    intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
+    return structure, modes, controller, plant, intensity
+
+
+def _simulate(args):
+    from cemsim.control.evaluate import REPORT
     from cemsim.timedomain import cpot_test, decay_test, dwell_test, frf_test, random_test
+    from cemsim.timedomain.experiments import report_mode_frequencies
 
     if args.plot and args.test != "dwell":
         raise CemsimError("--plot draws the dwell test: give --test dwell")
@@ -614,16 +631,8 @@ def _simulate(args):
         check_image_path(args.plot)
     if args.gain != 1.0 and args.test in ("dwell", "cpot"):
         raise CemsimError(f"--gain does not apply to --test {args.test} (dwell closes the loop at gain 1; cpot scans)")
-    controller = controller_from(args.controller, modes=None)  # a bad file fails before the model is built
-    structure = build_structure(args.model)
-    modes = solve_modes(structure)
-    if controller is None:
-        controller = controller_from(args.controller, modes=modes)
-    plant = evaluation_plant(modes, controller.plant, controller.layout)
-    intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
-    first3 = [plant.omega[[int(m) for m in plant.mode_numbers].index(o["mode"])] / (2 * 3.141592653589793)
-              for o in plant.overrides if o.get("report_mode") in (7, 8, 9)]
-    first3 = sorted(first3)
+    structure, modes, controller, plant, intensity = _loop_setup(args)
+    first3 = sorted(report_mode_frequencies(plant, (7, 8, 9)))
     ref = REPORT.get(controller.name.replace("_", "-").split(" ")[0], {})
     dur = args.duration
     if args.test == "random":
@@ -816,20 +825,10 @@ def _record(args):
     from cemsim.viz.recording import check_mcap_path
 
     check_mcap_path(args.out)  # before the (slow) model
-    from cemsim.control.evaluate import evaluation_plant
-    from cemsim.control.saved import controller_from
-    from cemsim.modal import solve_modes
-    from cemsim.openloop import open_loop_rms
-    from cemsim.structure import build_structure
     from cemsim.timedomain import random_test
     from cemsim.viz.recording import write_mcap
 
-    controller = controller_from(args.controller, modes=None)  # a bad file fails before the model is built
-    structure = build_structure(args.model)
-    modes = solve_modes(structure)
-    if controller is None:
-        controller = controller_from(args.controller, modes=modes)
-    plant = evaluation_plant(modes, controller.plant, controller.layout)
+    structure, modes, controller, plant, intensity = _loop_setup(args)
     mode_shapes = None
     if controller.plant == "damped":  # the plant's modal coordinates belong to the damped structure's shapes
         import numpy as np
@@ -837,7 +836,6 @@ def _record(args):
         from cemsim.plant.build import damped_modal_data
 
         mode_shapes = damped_modal_data(structure, controller.layout)[2][:, np.asarray(plant.mode_numbers) - 1]
-    intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
     r = random_test(plant, controller, intensity, duration_s=args.duration, seed=args.seed, keep_history=True)
     written = write_mcap(args.out, r, structure, modes, mode_shapes=mode_shapes, scene_rate_hz=args.scene_rate,
                          magnification=args.magnification,

@@ -328,13 +328,11 @@ def _auto_tune_section(structure, modes, max_evaluations=30):
 TIME_DOMAIN_CONTROLLERS = ("h2-a1.4", "haclac-1.2", "hacpas-1.6.1.2")
 
 
-def _time_domain_section(structure, modes, controllers, out):
+def _time_domain_section(structure, modes, controllers, out, intensity):
     from cemsim import fullsim
     from cemsim.control.evaluate import KEYS, REPORT, evaluation_plant
-    from cemsim.openloop import open_loop_rms
     from cemsim.timedomain import cpot_test, decay_test, dwell_test, random_test
 
-    intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
     first3 = (1.775, 2.432, 3.042)  # Table 2.1 ID frequencies of modes 7-9
     lines = ["", "## 10. Time-domain tests (report §3.3.5, §3.4.4, §4.6.2)", "",
              "Each controller's discrete form (Tustin, 350 Hz) runs in a digital loop with the exact zero-order-hold "
@@ -417,10 +415,10 @@ def _time_domain_section(structure, modes, controllers, out):
     return lines, data
 
 
-def _whatif_section(structure, modes):
+def _whatif_section(structure, modes, intensity):
     from cemsim.whatif import DOMINANT, group_cases, sweep
 
-    result = sweep(structure, group_cases("phase2_60"), modes=modes, progress=False)
+    result = sweep(structure, group_cases("phase2_60"), modes=modes, intensity=intensity, progress=False)
     lines = ["", "## 11. Damper what-if: what each damper group of phase2_60 buys (beyond the report)", "",
              "Banded MSE with the measured properties (Table 4.12) for the whole layout and for the layout without "
              "each of its groups (Table 4.9) in turn; open-loop RMS LOS reduction from the undamped plant for the "
@@ -483,10 +481,11 @@ def reproduce(out="reproduction", progress=True, model=None):
     tune_lines, tuned = _auto_tune_section(structure, modes)
     lines += tune_lines
     steps.step("time-domain tests")
-    time_lines, time_domain = _time_domain_section(structure, modes, controllers, out)
+    time_lines, time_domain = _time_domain_section(structure, modes, controllers, out,
+                                                   openloop["disturbance_intensity"])
     lines += time_lines
     steps.step("what-if")
-    whatif_lines, whatif = _whatif_section(structure, modes)
+    whatif_lines, whatif = _whatif_section(structure, modes, openloop["disturbance_intensity"])
     lines += whatif_lines
     steps.step("pictures")
     picture = None

@@ -256,14 +256,28 @@ class DecayResult:
                          "order": self.order, "modes": self.modes})
 
 
-def _model_loop_modes(plant, controller, loop, delay, report_modes):
-    """The loop's poles matched to the Table 2.1 modes ``report_modes``: list of (report mode, Hz, zeta)."""
-    from cemsim.control.evaluate import loop_modal_damping
-
+def _report_mode_positions(plant, report_modes):
+    """Table 2.1 mode number -> the plant's mode number, for ``report_modes`` (all must be identified)."""
     pos = {int(o["report_mode"]): int(o["mode"]) for o in plant.overrides if o.get("report_mode") is not None}
     missing = [m for m in report_modes if m not in pos]
     if missing:
         raise CemsimError(f"report modes {missing} are not identified in the plant (Table 2.1 overrides)")
+    return pos
+
+
+def report_mode_frequencies(plant, report_modes=(7, 8, 9)):
+    """The plant's (identified) natural frequencies, Hz, of the Table 2.1 modes ``report_modes``: where the dwell
+    and decay tests put their sines."""
+    pos = _report_mode_positions(plant, report_modes)
+    kept = [int(m) for m in plant.mode_numbers]
+    return [float(plant.omega[kept.index(pos[rm])]) / (2 * np.pi) for rm in report_modes]
+
+
+def _model_loop_modes(plant, controller, loop, delay, report_modes):
+    """The loop's poles matched to the Table 2.1 modes ``report_modes``: list of (report mode, Hz, zeta)."""
+    from cemsim.control.evaluate import loop_modal_damping
+
+    pos = _report_mode_positions(plant, report_modes)
     kept = [int(m) for m in plant.mode_numbers]
     p = plant.with_options(delay=(delay == "pade"))
     states = p.matrices(list(controller.discrete.output_labels), list(controller.discrete.input_labels))[4]
