@@ -3,7 +3,9 @@
 The parameters tuned are the model file's ``[parameters.X]`` entries that declare ``bounds``; the
 targets are the file's ``[[extras.reference_modes]]`` (Table 2.1's FEM column for the CEM), any
 ``[[extras.calibration_targets]]`` (e.g. the first cable-mode family of Table 4.13) and any
-``[[extras.energy_targets]]`` (a report mode's percent strain energy in a group, Table 4.7). Each target is
+``[[extras.energy_targets]]`` (a report mode's percent strain energy in a group, Table 4.7) and any
+``[[extras.los_ratio_targets]]`` (the ratio of two open-loop RMS LOS outputs of Table 3.1, which does not
+depend on the disturbance intensity; :func:`_los_ratio_residuals`). Each target is
 matched to a computed mode by its plain-words name (:func:`cemsim.reference.match_modes`) and the
 residual is the log frequency ratio, so that 1 % of error counts the same at 0.13 Hz and at 9.9 Hz.
 The part of an error beyond its target's ``tolerance_pct`` counts :data:`TOLERANCE_PENALTY` times more
@@ -76,6 +78,41 @@ def _energy_residuals(definition, matches, modes):
     return np.array(out)
 
 
+def _los_ratio_residuals(definition, modes):
+    """Residuals of ``[[extras.los_ratio_targets]]``: the ratio of two undamped open-loop RMS LOS outputs
+    (:func:`cemsim.openloop.open_loop_rms`'s plant, Table 2.1 ID frequencies and damping) against the report's,
+    as a log error; the part beyond the target's ``tolerance_factor`` counts :data:`TOLERANCE_PENALTY` times
+    more. Each target: ``output``, ``reference`` (the output it is divided by), ``ratio``, ``weight``."""
+    targets = definition.extras.get("los_ratio_targets", [])
+    if not targets:
+        return np.zeros(0)
+    rms = los_ratio_values(modes, targets)
+    out = []
+    for t, ours in zip(targets, rms):
+        error = np.log(ours / float(t["ratio"]))
+        excess = max(0.0, abs(error) - np.log(float(t.get("tolerance_factor", 1.6))))
+        out.append(float(t.get("weight", 1.0)) * (error + np.copysign(TOLERANCE_PENALTY * excess, error)))
+    return np.array(out)
+
+
+def los_ratio_values(modes, targets):
+    """The model's values of ``los_ratio_targets`` (output RMS / reference RMS) for solved ``modes``."""
+    from cemsim.openloop import KEYS, _los_rms
+    from cemsim.plant import plant_from_modes
+
+    rms = _los_rms(plant_from_modes(modes, identified=True), 1.0, 4)
+    for t in targets:
+        for key in (t["output"], t["reference"]):
+            if key not in KEYS:
+                raise CemsimError(f"los_ratio_targets: unknown output {key!r} (one of {', '.join(KEYS)})")
+    return [rms[t["output"]] / rms[t["reference"]] for t in targets]
+
+
+def _all_residuals(definition, matches, targets, modes):
+    return np.concatenate([_residuals(matches, targets), _energy_residuals(definition, matches, modes),
+                           _los_ratio_residuals(definition, modes)])
+
+
 def _residuals(matches, targets):
     """Weighted log-frequency errors; a target matched only by number adds :data:`NAME_PENALTY`, an
     ``ordered`` target at another mode number than the report's :data:`ORDER_PENALTY`, and the part of the
@@ -113,6 +150,7 @@ class CalibrationResult:
     written: bool = False
     history: list = field(default_factory=list)
     ordered: list = field(default_factory=list)  # per target: must it sit at the report's mode number?
+    los_ratios: list = field(default_factory=list)  # per los_ratio_target: {"target", "before", "after"}
 
     def target_met(self, k):
         """Target ``k`` met after calibration: by name, within tolerance and, if ordered, at its mode number."""
@@ -125,7 +163,7 @@ class CalibrationResult:
                 "before": [m.as_dict() for m in self.before], "after": [m.as_dict() for m in self.after],
                 "cost_before": self.cost_before, "cost_after": self.cost_after,
                 "evaluations": self.evaluations, "seconds": self.seconds, "message": self.message,
-                "written": self.written}
+                "written": self.written, "los_ratios": self.los_ratios}
 
     def summary(self):
         lines = [f"Calibration of {self.model} ({self.evaluations} model evaluations, {self.seconds:.0f} s): "
@@ -140,6 +178,12 @@ class CalibrationResult:
             err = "" if a.error_pct is None else f"{a.error_pct:+7.2f}%"
             lines.append(f"{a.index:>3} {a.description:<30} {a.freq_hz:9.3f} {before:>9} {after:>9} {err:>8}  "
                          f"{'yes' if self.target_met(k) else 'NO'}")
+        if self.los_ratios:
+            lines += ["", f"{'Table 3.1 LOS RMS ratio':<34} {'report':>9} {'before':>9} {'after':>9} {'factor':>8}"]
+            for r in self.los_ratios:
+                t = r["target"]
+                lines.append(f"    {t['output'] + ' / ' + t['reference']:<30} {t['ratio']:9.4f} {r['before']:9.4f} "
+                             f"{r['after']:9.4f} {r['after'] / t['ratio']:8.3f}")
         lines.append(f"\ncost (sum of squared log errors): {self.cost_before:.4g} -> {self.cost_after:.4g}"
                      + ("; tuned values written to " + self.path if self.written else ""))
         return "\n".join(lines)
@@ -216,18 +260,18 @@ def calibrate(model=None, names=None, write=False, max_evaluations=400, progress
         trial = definition.with_parameters(**values)
         try:
             matches, modes = evaluate(trial, targets, fmax)
-            r = np.concatenate([_residuals(matches, targets), _energy_residuals(trial, matches, modes)])
+            r = _all_residuals(trial, matches, targets, modes)
         except CemsimError:
-            r = np.full(len(targets) + n_energy, 1.0)
+            r = np.full(len(targets) + n_extra, 1.0)
         history.append((values_of(x), float(r @ r)))
         if bar is not None:
             bar.update(1)
             bar.set_postfix(cost=f"{r @ r:.3g}")
         return r
 
-    n_energy = len(definition.extras.get("energy_targets", []))
+    n_extra = len(definition.extras.get("energy_targets", [])) + len(definition.extras.get("los_ratio_targets", []))
     before, modes0 = evaluate(definition, targets, fmax)
-    r0 = np.concatenate([_residuals(before, targets), _energy_residuals(definition, before, modes0)])
+    r0 = _all_residuals(definition, before, targets, modes0)
     if start:
         definition = definition.with_parameters(**dict(zip(names, values_of(x0))))
     solution = so.least_squares(fun, x0, bounds=(lower, upper), x_scale=1.0, diff_step=1e-3,
@@ -238,7 +282,7 @@ def calibrate(model=None, names=None, write=False, max_evaluations=400, progress
     tuned = dict(zip(names, map(float, best[0])))
     after_def = definition.with_parameters(**tuned)
     after, modes1 = evaluate(after_def, targets, fmax)
-    r1 = np.concatenate([_residuals(after, targets), _energy_residuals(after_def, after, modes1)])
+    r1 = _all_residuals(after_def, after, targets, modes1)
     result = CalibrationResult(
         model=definition.name, path=path,
         parameters={n: {"initial": params[n].value, "tuned": tuned[n], "bounds": list(params[n].bounds),
@@ -246,8 +290,14 @@ def calibrate(model=None, names=None, write=False, max_evaluations=400, progress
         before=before, after=after, cost_before=float(r0 @ r0), cost_after=float(r1 @ r1),
         evaluations=len(history), seconds=time.perf_counter() - start, message=solution.message,
         history=history, ordered=[bool(t.get("ordered", False)) for t in targets])
+    los_targets = definition.extras.get("los_ratio_targets", [])
+    if los_targets:
+        result.los_ratios = [{"target": dict(t), "before": float(b), "after": float(a)} for t, b, a in
+                             zip(los_targets, los_ratio_values(modes0, los_targets),
+                                 los_ratio_values(modes1, los_targets))]
     if write:
-        write_parameters(path, tuned, note=f"to report Table 2.1 FEM modes, cost {r1 @ r1:.3g}")
+        what = "Table 2.1 FEM modes" + (" and Table 3.1 LOS RMS ratios" if los_targets else "")
+        write_parameters(path, tuned, note=f"to report {what}, cost {r1 @ r1:.3g}")
         result.written = True
     return result
 
