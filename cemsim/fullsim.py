@@ -50,12 +50,16 @@ __all__ = ["DEFAULT_STIFFNESS_DAMPING", "DEFAULT_STEPS_PER_SAMPLE", "FullModel",
 #: 0.1 % at 1.6 Hz, 0.6 % at 10 Hz, 1.9 % at 30 Hz; the local strut modes far above 30 Hz are overdamped.
 DEFAULT_STIFFNESS_DAMPING = 2e-4
 
-#: Integrator steps per 1/350 s sample (h = 1/2800 s). Measured (``examples/fullsim_crosscheck.py
+#: Integrator steps per 1/350 s sample (h = 1/5600 s). Measured (``examples/fullsim_crosscheck.py
 #: --measure``, 1 s band-limited random run, relative RMS below 10 Hz against h = 1/11200 s): worst
 #: accelerometer 16.5 / 20.6 / 19.8 / 9.9 / 3.9 % at h = 1/350 / 700 / 1400 / 2800 / 5600 s (medians
-#: 10.4 / 4.9 / 4.0 / 3.1 / 0.65 %), LOS 3.5 / 1.6 / 0.7 / 0.3 / 0.1 %. 1/2800 s is the compromise with
-#: the cost: real-time factor ~0.25 (10 s simulated in ~40 s wall on the shared 2-core machine).
-DEFAULT_STEPS_PER_SAMPLE = 8
+#: 10.4 / 4.9 / 4.0 / 3.1 / 0.65 %), LOS 3.5 / 1.6 / 0.7 / 0.3 / 0.1 %. Against the reduced model with
+#: the modes below 120 Hz (4 s, LVF 1.1 closed loop, gimbal-mass recalibrated model), the worst
+#: accelerometer goes 9.8 / 4.8 / 1.9 % at h = 1/2800 / 5600 / 11200 s: the integrator, not the modal
+#: truncation, dominated at 1/2800 s (15.1 % against the 30 Hz model, 10.2 % at 1/5600 s). 1/5600 s is the
+#: compromise with the cost: real-time factor ~0.14 (4 s simulated in ~29 s wall on the shared 2-core
+#: machine).
+DEFAULT_STEPS_PER_SAMPLE = 16
 
 N_THRUSTERS = 8
 ACCELEROMETERS = tuple(f"accel_{i}" for i in range(1, 9))

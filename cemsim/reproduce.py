@@ -400,13 +400,14 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
     acc = [v for key, v in err.items() if key.startswith("accel")]
     los = [v for key, v in err.items() if key.startswith("oss")]
     results["fullsim"] = {"duration_s": 2.0, "errors": err, "real_time_factor": full.info["real_time_factor"]}
-    lines += ["", "Full exudyn model (nonlinear, generalized-alpha at 1/2800 s) against the reduced modal model (modes "
+    lines += ["", f"Full exudyn model (nonlinear, generalized-alpha at h = 1/{1 / full.info['step_size_s']:.0f} s) against "
+              "the reduced modal model (modes "
               "below 30 Hz), open loop, 2 s of 0-10 Hz random thruster forces (1 N RMS each), relative RMS error of "
               f"the difference below 10 Hz: accelerometers max {100 * max(acc):.2f} % (median "
               f"{100 * float(np.median(acc)):.2f} %), LOS max {100 * max(los):.2f} %; full-model real-time factor "
               f"{full.info['real_time_factor']:.2f}. 10 s runs, closed loop and the convergence with the step and "
-              "the modes kept: `python examples/fullsim_crosscheck.py --measure` (accelerometers <= 5.5 % open / "
-              "8.0 % closed loop, LOS <= 0.7 %; the gap halves from 30 to 60 Hz of modes kept).", ""]
+              "the modes kept: `python examples/fullsim_crosscheck.py --measure` (the gap falls as both the step and "
+              "the modal truncation are refined; tests/test_fullsim.py).", ""]
     data = {}
     for name in TIME_DOMAIN_CONTROLLERS:
         data[name] = {key: v.as_dict() for key, v in results[name].items()}

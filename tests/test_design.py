@@ -111,38 +111,36 @@ def test_a14_first_three_elastic_modes_above_5_percent(a14):
     assert all(a14.closed_loop_damping_pct[m] > 5.0 for m in ("7", "8", "9"))
 
 
-@pytest.mark.xfail(strict=True, reason="yaw first bending/torsion (report mode 9) closed-loop damping 11.5 % vs "
-                                       "Table 3.7's 7.6 % (modes 7, 8: 14.5 / 5.8 % vs 14.8 / 5.0 %)")
+@pytest.mark.xfail(strict=True, reason="yaw first bending/torsion (report mode 9) closed-loop damping 10.8 % vs "
+                                       "Table 3.7's 7.6 % (modes 7, 8: 14.6 / 5.2 % vs 14.8 / 5.0 %)")
 def test_a14_closed_loop_damping_within_2_points_of_table_3_7(a14):
     for mode, ref in a14.report["closed_loop_damping_pct"].items():
         if mode in a14.closed_loop_damping_pct:
             assert a14.closed_loop_damping_pct[mode] == pytest.approx(ref, rel=0, abs=2.0), mode
 
 
-@pytest.mark.xfail(strict=True, reason="output margin sigma_min(I + GC) = 0.491 (GM [-3.47, +5.87] dB, PM 28.4 deg) "
-                                       "< 0.5 at 2.45 Hz; report [-3.90, +7.25] dB, 32.88 deg")
 def test_a14_output_margin_requirement(a14):
     assert a14.requirements["output_margin_sigma_min_ge_0.5"]
 
 
-@pytest.mark.xfail(strict=True, reason="input margin sigma_min(I + CG) = 0.396 (GM [-2.90, +4.37] dB, PM 22.8 deg) "
+@pytest.mark.xfail(strict=True, reason="input margin sigma_min(I + CG) = 0.430 (GM [-3.11, +4.89] dB, PM 24.9 deg) "
                                        "< 0.5 at 1.71 Hz; report [-3.83, +7.03] dB, 32.22 deg")
 def test_a14_input_margin_requirement(a14):
     assert a14.requirements["input_margin_sigma_min_ge_0.5"]
 
 
-@pytest.mark.xfail(strict=True, reason="roll-off margin -1.4 dB (sigma_max(GC) > 1 at 5.67 Hz, report mode 10 pitch "
-                                       "second bending, Table 2.1 ID 0.26 %); report 20 dB")
+@pytest.mark.xfail(strict=True, reason="roll-off margin +1.5 dB (outputs, at 5.67 Hz: report mode 10 pitch second "
+                                       "bending, Table 2.1 ID 0.26 %; inputs +3.6 dB at 6.11 Hz); report 20 dB")
 def test_a14_rolloff_requirement(a14):
     assert a14.requirements["rolloff_ge_10_db"]
 
 
-@pytest.mark.xfail(strict=True, reason="average RMS LOS reduction y = 51.9 % < 60 % (x 59.3 %); report 75 % / 60 %")
+@pytest.mark.xfail(strict=True, reason="average RMS LOS reduction y = 59.5 % < 60 % (x 62.3 %); report 75 % / 60 %")
 def test_a14_los_reduction_y(a14):
     assert a14.reduction["average_y"] >= 0.60
 
 
-@pytest.mark.xfail(strict=True, reason="CPOT gain limit 2.20 (continuous and 350 Hz loops) is above the "
+@pytest.mark.xfail(strict=True, reason="CPOT gain limit 2.33 (continuous loop) is above the "
                                        "report's observed 1.7-1.9")
 def test_a14_cpot_in_report_range(a14):
     assert 1.6 <= a14.cpot_limit <= 2.0

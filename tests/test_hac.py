@@ -202,9 +202,10 @@ def test_hacpas_pfreq(evaluations):
     assert evaluations["hacpas-1.6.1.2"].pfreq_ok
 
 
-@pytest.mark.xfail(strict=True, reason="HAC/LAC +-15 % modal frequency stability: unstable when the pitch first "
-                                       "bending (report mode 8) moves up by 8-15 % (1.1; also -15 %) or 12-15 % (1.2)")
-@pytest.mark.parametrize("name", ["haclac-1.1", "haclac-1.2"])
+@pytest.mark.parametrize("name", [pytest.param("haclac-1.1", marks=pytest.mark.xfail(
+    strict=True, reason="HAC/LAC 1.1 +-15 % modal frequency stability: unstable when the pitch first bending "
+                        "(report mode 8) moves up by 9-15 %")),
+                                  "haclac-1.2"])
 def test_haclac_pfreq(evaluations, name):
     assert evaluations[name].pfreq_ok
 
@@ -243,42 +244,39 @@ def test_hacpas_reductions_beside_table_4_18(evaluations):
     assert e.reduction["average_y"] == pytest.approx(predicted["average_y"], rel=0, abs=0.10)
 
 
-@pytest.mark.xfail(strict=True, reason="H2/LQG V1.1 destabilizes report mode 10 (pitch second bending, 5.68 Hz) "
-                                       "on the full plant (abscissa +0.022 1/s; roll-off -13.0 dB at 6.11 Hz; stable "
-                                       "on the 9-mode design model); report: stable, roll-off 25 dB")
 def test_v11_closed_loop_stable(evaluations):
     assert evaluations["h2-v1.1"].closed_loop_stable
 
 
-@pytest.mark.xfail(strict=True, reason="HAC/LAC 1.1 input/output sigma_min 0.434/0.394 < 0.5 (GM [-3.13, +4.94] "
+@pytest.mark.xfail(strict=True, reason="HAC/LAC 1.1 input/output sigma_min 0.464/0.454 < 0.5 (GM [-3.31, +5.42] "
                                        "dB inputs); report [-3.81, +6.95] dB")
 def test_haclac_11_margins(evaluations):
     e = evaluations["haclac-1.1"]
     assert e.requirements["input_margin_sigma_min_ge_0.5"] and e.requirements["output_margin_sigma_min_ge_0.5"]
 
 
-@pytest.mark.xfail(strict=True, reason="HAC/LAC 1.2 input sigma_min 0.428 < 0.5 (GM [-3.10, +4.85] dB); report "
-                                       "[-4.02, +7.72] dB")
+@pytest.mark.xfail(strict=True, reason="HAC/LAC 1.2 input sigma_min 0.461 < 0.5 (GM [-3.30, +5.38] dB; outputs "
+                                       "0.495); report [-4.02, +7.72] dB")
 def test_haclac_12_margins(evaluations):
     assert evaluations["haclac-1.2"].requirements["input_margin_sigma_min_ge_0.5"]
 
 
-@pytest.mark.xfail(strict=True, reason="HAC roll-off with the LVF loop closed: HAC/LAC 1.1 -5.2 dB at 5.68 Hz "
-                                       "(report mode 10, pitch second bending), HAC/LAC 1.2 -2.7 dB at 6.12 Hz (mode "
-                                       "11); report 28 / 31 dB")
+@pytest.mark.xfail(strict=True, reason="HAC roll-off with the LVF loop closed: HAC/LAC 1.1 -3.5 dB at 6.12 Hz "
+                                       "(report mode 11; -2.7 dB at 5.68 Hz, mode 10 pitch second bending), HAC/LAC "
+                                       "1.2 -2.0 dB at 6.12 Hz; report 28 / 31 dB")
 @pytest.mark.parametrize("name", ["haclac-1.1", "haclac-1.2"])
 def test_haclac_rolloff(evaluations, name):
     assert evaluations[name].requirements["rolloff_ge_10_db"]
 
 
-@pytest.mark.xfail(strict=True, reason="HAC/PAS 1.6.1.2 on the damped plant: sigma_min 0.298 inputs / 0.300 "
+@pytest.mark.xfail(strict=True, reason="HAC/PAS 1.6.1.2 on the damped plant: sigma_min 0.338 inputs / 0.378 "
                                        "outputs < 0.5; report [-3.84, +7.04] dB, 32.25 deg")
 def test_hacpas_margins(evaluations):
     e = evaluations["hacpas-1.6.1.2"]
     assert e.requirements["input_margin_sigma_min_ge_0.5"] and e.requirements["output_margin_sigma_min_ge_0.5"]
 
 
-@pytest.mark.xfail(strict=True, reason="HAC/PAS roll-off beyond 5.5 Hz -2.2 dB at 5.98 Hz (outputs; the damped yaw "
+@pytest.mark.xfail(strict=True, reason="HAC/PAS roll-off beyond 5.5 Hz +0.6 dB at 5.97 Hz (outputs; the damped yaw "
                                        "second bending, Table 2.3 row 5: 6.03 Hz, 4.65 %); report: met beyond 5.5 Hz")
 def test_hacpas_rolloff_beyond_5_5_hz(evaluations):
     assert evaluations["hacpas-1.6.1.2"].requirements["rolloff_ge_10_db"]

@@ -210,10 +210,7 @@ def test_flown_lvf_margins_match_report(flown, name):
     assert (m["sigma_min"] >= 0.5) == report_meets
 
 
-@pytest.mark.parametrize("name", ["lvf-1.1", pytest.param("lvf-1.2", marks=pytest.mark.xfail(
-    strict=True, reason="LVF 1.2 flown: the smallest margin sits at 0.143 Hz (the pendulum modes), not at the "
-                        "0.29 Hz roll mode of the report (our roll FEM mode is 11.9 % low: 0.267 vs 0.303 Hz); "
-                        "its size matches ([-3.09, +4.83] dB, 24.6 deg vs [-2.87, +4.31] dB, 22.56 deg)"))])
+@pytest.mark.parametrize("name", ["lvf-1.1", "lvf-1.2"])
 def test_flown_lvf_margin_frequency_matches_report(flown, name):
     assert flown[name].margins["input"]["freq_hz"] == pytest.approx(REPORT_LVF[name]["margin_freq_hz"], rel=0.05,
                                                                     abs=0)
@@ -229,7 +226,7 @@ def test_flown_lvf_1_2_damps_modes_above_hac_bandwidth(flown, open_loop_zeta_pct
 
 @pytest.mark.xfail(strict=True, reason="LVF 1.2 flown damps the laser tower/main truss mode (report mode 20) to "
                                        "1.88 %, more than Table 3.7's HAC/LAC 1.2 1.3 % (+-0.5); modes 10, 11, 22: "
-                                       "1.21 / 0.86 / 0.84 % vs 0.8 / 0.8 / 0.5 %")
+                                       "1.01 / 0.71 / 0.60 % vs 0.8 / 0.8 / 0.5 %")
 def test_flown_lvf_1_2_damping_beside_table_3_7(flown):
     ev = flown["lvf-1.2"]
     for k in ("10", "11", "20", "22"):
@@ -241,7 +238,7 @@ def test_flown_lvf_1_2_damps_second_torsion(flown, open_loop_zeta_pct):
 
 
 @pytest.mark.xfail(strict=True, reason="report §3.4.4: the analysis predicted LVF 1.2 stable; with the design "
-                   "filter (eq. 3.53, 0.03 Hz) measured abscissa +0.463 1/s (real poles 0.463 and 0.052 rad/s: a "
+                   "filter (eq. 3.53, 0.03 Hz) measured abscissa +0.443 1/s (real poles 0.443 and 0.057 rad/s: a "
                    "low-frequency divergence, like the rigid-body instability the test showed)")
 def test_lvf_1_2_design_filter_stable(cem):
     from cemsim.plant import plant_from_modes

@@ -21,14 +21,11 @@ def test_calibration_and_linearity(result):
         assert again["rms_arcsec"][k] == pytest.approx(2 * result["rms_arcsec"][k], rel=1e-5)
 
 
-@pytest.mark.parametrize("key", [
-    pytest.param("oss1y", marks=pytest.mark.xfail(strict=True, reason="predicted 116.7 arc-sec, 1.68 x Table 3.1's "
-                                                                       "69.52 (issue 5 note)")),
-    "oss2x",
-    pytest.param("oss2y", marks=pytest.mark.xfail(strict=True, reason="predicted 33.4 arc-sec, 0.58 x Table 3.1's "
-                                                                       "57.14 (issue 5 note)")),
-    "oss4x", "oss4y"])
+@pytest.mark.parametrize("key", ["oss1y", "oss2x", "oss2y", "oss4x", "oss4y"])
 def test_undamped_predictions_within_a_factor_1_6_of_table_3_1(result, key):
+    # The five intensity-free ratios to OSS #1 x are calibration targets of cem_phase2 (weight 0.03, inside a
+    # factor 1.5; models/README.md): this checks the calibrated model keeps them. The damped column
+    # (Table 4.17, below) is not a target and stays a prediction.
     ratio = result["rms_arcsec"][key] / TABLE_3_1["predicted"][key]
     assert 1 / 1.6 <= ratio <= 1.6
 
