@@ -131,6 +131,9 @@ def _build_parser():
     p.add_argument("--auto-tune", action="store_true",
                    help="H2 only: scale the weight groups z_los, z_u, w_y to minimize J_p (eq. 3.2) subject to "
                         "stability, sigma_min >= 0.5 and roll-off >= 10 dB; report hand- vs auto-tuned")
+    p.add_argument("--tuned", action="store_true",
+                   help="H2 only: the weight factors shipped in the file's [tuned] table (found by --auto-tune on "
+                        "cem_phase2) instead of the report's weights as printed")
     p.add_argument("--max-evaluations", type=int, default=None, metavar="N",
                    help="syntheses allowed to --auto-tune (default 60, about 1 s each)")
     p.add_argument("--optimize-gains", action="store_true",
@@ -536,6 +539,14 @@ def _design(args):
     kind = controller_kind(args.controller)  # a bad file fails before the (slow) structure is built
     if args.auto_tune and kind != "h2":
         raise CemsimError(f"--auto-tune tunes the weights of an H2 specification; {args.controller} is {kind!r}")
+    if args.tuned and kind != "h2":
+        raise CemsimError(f"--tuned applies an H2 specification's tuned weights; {args.controller} is {kind!r}")
+    if args.tuned and args.auto_tune:
+        raise CemsimError("--tuned uses the shipped tuned weights, --auto-tune finds new ones: give one of them")
+    if args.tuned:
+        from cemsim.control.h2 import load_h2_spec
+
+        load_h2_spec(args.controller).tuned()  # a file without [tuned] fails before the model is built
     if (args.optimize_gains or args.save_spec) and kind != "lvf":
         raise CemsimError(f"--optimize-gains/--save-spec design LVF gains; {args.controller} is {kind!r}")
     if args.save_spec and not args.optimize_gains:
@@ -575,8 +586,19 @@ def _design(args):
         text.append(design.summary())
         result = evaluate_controller(controller, structure, modes=modes)
     else:
-        controller = build_controller(args.controller, modes)
+        controller = build_controller(args.controller, modes, tuned=args.tuned)
         result = evaluate_controller(controller, structure, modes=modes)
+        if args.tuned:
+            from cemsim.control.h2 import load_h2_spec
+
+            spec = load_h2_spec(args.controller)
+            model = structure.definition.name
+            extra["tuned"] = {"factors": spec.tuned_factors, "model": spec.tuned_model, "source": spec.tuned_source}
+            text.append(f"Tuned weights of {spec.name} for {spec.tuned_model}: "
+                        + ", ".join(f"{g} x{k:.4g}" for g, k in spec.tuned_factors.items())
+                        + f" ({spec.tuned_source})"
+                        + ("" if model == spec.tuned_model else
+                           f"\nNOTE: they were tuned on {spec.tuned_model}, this run uses the model {model}"))
     if args.save:
         from cemsim.control.saved import save_controller
 

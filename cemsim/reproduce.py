@@ -8,6 +8,7 @@ ours and their ratio.
 from __future__ import annotations
 
 import json
+import math
 import platform
 import sys
 import time
@@ -230,7 +231,8 @@ def _design_section(structure, modes, progress=None):
              "evaluated on all modes below 30 Hz with actuator/sensor dynamics and delay (HAC/PAS on the damped "
              "plant). Requirements of §3.1.2: sigma_min(I + L) >= 0.5 at inputs and outputs (0-4 Hz), roll-off "
              ">= 10 dB (HAC/LAC at the HAC loop; HAC/PAS beyond 5.5 Hz as the report relaxed it), +-15 % modal "
-             "frequency stability, controller stable, <= 60 states. Reductions are from the undamped open loop.",
+             "frequency stability, controller stable, <= 60 states. Reductions are from the undamped open loop. The "
+             "weights are the report's as printed; section 9 has them tuned for this model, and the LVF loops.",
              "", "| controller | states (report) | sigma_min in / out | GM in dB (report) | roll-off dB (report) | "
              "CPOT (report) | closed loop | LOS red. x / y % (report pred.) | max RMS V (report pred.) | "
              "requirements failed |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -286,7 +288,7 @@ def _design_section(structure, modes, progress=None):
     lines += ["", "Each controller's full requirements report (`cemsim design NAME`):", ""]
     for name, _table in CONTROLLERS:
         lines += ["```", results[name].summary(), "```", ""]
-    return lines, {name: r.as_dict() for name, r in results.items()}, controllers
+    return lines, {name: r.as_dict() for name, r in results.items()}, controllers, results
 
 
 def _lvf_design_section(modes):
@@ -311,17 +313,68 @@ def _lvf_design_section(modes):
     return lines, out
 
 
-def _auto_tune_section(structure, modes, max_evaluations=30):
-    from cemsim.control.tune import auto_tune
+def _tuned_section(structure, modes, printed):
+    """Section 9: the shipped tuned weights of every H2 specification beside the report's printed weights, and
+    the LVF loops against the LAC requirements of §3.4. ``printed``: section 7's evaluations."""
+    from cemsim.control import build_controller, load_h2_spec
+    from cemsim.control.evaluate import evaluate_controller
+    from cemsim.control.lvf import load_lvf_spec, lvf_controller
 
-    t = auto_tune("h2-a1.4", modes, structure, max_evaluations=max_evaluations)
-    lines = ["", "## 9. Automatic weight tuning of H2/LQG A1.4 (beyond the report, which tuned by hand)", "",
-             "The weight groups z_los, z_u and w_y are scaled to minimize J_p (sum of the LOS mean squares, eq. 3.2) "
-             "subject to closed-loop stability, sigma_min(I + L) >= 0.5 and roll-off >= 10 dB on the full plant "
-             f"(Nelder-Mead, {max_evaluations} syntheses).", "", "```", t.summary(), "```", "",
-             "Requirements of the auto-tuned design (full evaluation): "
-             + ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in t.tuned_evaluation.requirements.items())]
-    return lines, {**t.as_dict(), "tuned_requirements": t.tuned_evaluation.requirements}
+    lines = ["", "## 9. Weights tuned for this model (beyond the report, which tuned by hand), and the LAC loops", "",
+             "The report tuned its weights by hand on LaRC's model. On this reconstruction the printed weights miss "
+             "some §3.1.2 requirements (section 7). `cemsim design NAME --auto-tune` scales the weight groups "
+             "z_los, z_u and w_y to minimize J_p (the sum of the LOS mean squares, eq. 3.2) subject to stability, "
+             "sigma_min(I + L) >= 0.5 and roll-off >= 10 dB (Nelder-Mead, 60 syntheses); the factors it found on "
+             "cem_phase2 are shipped in each file's `[tuned]` table (provenance: tuned) and used by "
+             "`cemsim design NAME --tuned`. Full evaluation of both:", "",
+             "| controller | weights | factors z_los / z_u / w_y | sigma_min in / out | roll-off dB | CPOT | "
+             "LOS red. x / y % | max RMS V | damping 7 / 8 / 9 % | requirements failed |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    out = {}
+
+    def row(name, label, factors, r):
+        d = r.closed_loop_damping_pct
+        failed = [k for k, ok in r.requirements.items() if not ok]
+        rolloff = r.rolloff.get("beyond_required_from_db", r.rolloff_db)
+        lines.append(f"| {name} | {label} | {factors} | {r.margins['input']['sigma_min']:.3f} / "
+                     f"{r.margins['output']['sigma_min']:.3f} | {rolloff:.1f} | {r.cpot_limit:.2f} | "
+                     f"{100 * r.reduction['average_x']:.1f} / {100 * r.reduction['average_y']:.1f} | "
+                     f"{max(r.rms_volts):.3f} | {d.get('7', math.nan):.1f} / {d.get('8', math.nan):.1f} / "
+                     f"{d.get('9', math.nan):.1f} | {', '.join(failed) or 'none'} |")
+        return failed
+
+    for name, _table in CONTROLLERS:
+        spec = load_h2_spec(name)
+        r = evaluate_controller(build_controller(name, modes, tuned=True), structure, modes=modes)
+        f = spec.tuned_factors
+        row(name, "report (printed)", "1 / 1 / 1", printed[name])
+        failed = row(name, "tuned", f"{f['z_los']:.3g} / {f['z_u']:.3g} / {f['w_y']:.3g}", r)
+        out[name] = {"factors": f, "model": spec.tuned_model, "source": spec.tuned_source,
+                     "requirements": r.requirements, "failed": failed, "reduction": r.reduction,
+                     "rms_arcsec": r.rms_arcsec, "rms_volts": r.rms_volts, "margins": r.margins,
+                     "rolloff_db": r.rolloff.get("beyond_required_from_db", r.rolloff_db), "cpot_limit": r.cpot_limit,
+                     "closed_loop_damping_pct": r.closed_loop_damping_pct,
+                     "printed_failed": [k for k, ok in printed[name].requirements.items() if not ok]}
+    lines += ["", "The LVF loops are low-authority inner loops (§3.4). The report holds them to less than §3.1.2: "
+              "their elastic modes stable (an LVF may \"slightly destabilize\" the rigid-body modes, "
+              "which the HAC restabilizes, §3.4.2), and they are \"not required to gain stabilize the elastic modes "
+              "just outside the bandwidth of the HAC\" (§3.4.4). Margins and roll-off are reported, not required:", "",
+              "| LVF (Table 3.4 gains) | filter | closed loop | elastic-mode abscissa 1/s | sigma_min in | "
+              "roll-off dB | damping 7 / 8 / 9 / 20 % | LAC requirements failed |", "|---|---|---|---|---|---|---|---|"]
+    for name in ("lvf-1.1", "lvf-1.2"):
+        designed = load_lvf_spec(name)
+        for label, spec in (("design (eq. 3.53)", designed), ("flown (eq. 3.51)", designed.flown())):
+            r = evaluate_controller(lvf_controller(spec), structure, modes=modes)
+            d = r.closed_loop_damping_pct
+            failed = [k for k, ok in r.requirements.items() if not ok]
+            stable = "stable" if r.closed_loop_stable else f"unstable (abscissa {r.spectral_abscissa:+.3f} 1/s)"
+            lines.append(f"| {name} | {label} | {stable} | {r.elastic_abscissa:+.4f} | "
+                         f"{r.margins['input']['sigma_min']:.3f} | {r.rolloff_db:.1f} | "
+                         + (" / ".join(f"{d[k]:.1f}" if k in d else "-" for k in ("7", "8", "9", "20")))
+                         + f" | {', '.join(failed) or 'none'} |")
+            out[f"{name} {label.split()[0]}"] = {"requirements": r.requirements, "closed_loop_stable":
+                                                 r.closed_loop_stable, "elastic_abscissa": r.elastic_abscissa}
+    return lines, out
 
 
 #: Controllers run through the time-domain tests of section 10.
@@ -400,9 +453,9 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
     acc = [v for key, v in err.items() if key.startswith("accel")]
     los = [v for key, v in err.items() if key.startswith("oss")]
     results["fullsim"] = {"duration_s": 2.0, "errors": err, "real_time_factor": full.info["real_time_factor"]}
-    lines += ["", f"Full exudyn model (nonlinear, generalized-alpha at h = 1/{1 / full.info['step_size_s']:.0f} s) against "
-              "the reduced modal model (modes "
-              "below 30 Hz), open loop, 2 s of 0-10 Hz random thruster forces (1 N RMS each), relative RMS error of "
+    lines += ["", f"Full exudyn model (nonlinear, generalized-alpha at h = 1/{1 / full.info['step_size_s']:.0f} s) "
+              "against the reduced modal model (modes below 30 Hz), open loop, 2 s of 0-10 Hz random thruster "
+              "forces (1 N RMS each), relative RMS error of "
               f"the difference below 10 Hz: accelerometers max {100 * max(acc):.2f} % (median "
               f"{100 * float(np.median(acc)):.2f} %), LOS max {100 * max(los):.2f} %; full-model real-time factor "
               f"{full.info['real_time_factor']:.2f}. 10 s runs, closed loop and the convergence with the step and "
@@ -473,13 +526,13 @@ def reproduce(out="reproduction", progress=True, model=None):
     openloop_lines, openloop = _openloop_section(structure, modes)
     lines += openloop_lines
     steps.step("controllers")
-    design_lines, design, controllers = _design_section(structure, modes)
+    design_lines, design, controllers, design_results = _design_section(structure, modes)
     lines += design_lines
     steps.step("LVF gain design")
     lvf_lines, lvf_design = _lvf_design_section(modes)
     lines += lvf_lines
-    steps.step("auto-tune A1.4")
-    tune_lines, tuned = _auto_tune_section(structure, modes)
+    steps.step("tuned weights, LAC loops")
+    tune_lines, tuned = _tuned_section(structure, modes, design_results)
     lines += tune_lines
     steps.step("time-domain tests")
     time_lines, time_domain = _time_domain_section(structure, modes, controllers, out,
@@ -525,7 +578,7 @@ def reproduce(out="reproduction", progress=True, model=None):
         "cemsim_version": __version__, "model": definition.name, "dof": structure.ndof,
         "total_mass_lb": structure.total_mass() / LB, "modes": modes.table(),
         "table_2_1": [m.as_dict() for m in matches], "table_4_7": energy, "damping": damping, "crosscheck": check,
-        "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "auto_tune_h2_a1_4": tuned,
+        "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "tuned_weights": tuned,
         "time_domain": time_domain, "whatif_groups": whatif, "seconds": elapsed,
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")

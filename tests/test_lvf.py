@@ -251,3 +251,40 @@ def test_lvf_1_2_design_filter_stable(cem):
     abscissa = float(np.max(np.linalg.eigvals(Acl).real))
     print(f"\nLVF 1.2 design filter: abscissa {abscissa:.4g} 1/s")
     assert math.isfinite(abscissa) and abscissa < 0
+
+
+# ------------------------------------------------------------------------------------------------------------
+# The LAC requirement set (report §3.4.2, §3.4.4): what an LVF inner loop is held to
+# ------------------------------------------------------------------------------------------------------------
+def test_lvf_is_held_to_the_lac_requirements(lvf11, flown):
+    for ev in (lvf11, *flown.values()):
+        assert ev.role == "lac"
+        assert set(ev.requirements) == {"elastic_modes_stable", "controller_stable", "states_le_60"}
+        assert all(ev.requirements.values()), (ev.name, ev.requirements)
+    # margins and roll-off are still computed and reported: LVF 1.1's roll-off is negative (direct gain
+    # feedback; the HAC carries the roll-off, §3.4.4)
+    assert math.isfinite(lvf11.rolloff_db) and lvf11.rolloff_db < 10.0
+    assert "LAC requirements" in lvf11.summary()
+
+
+def test_lac_elastic_stability_tells_a_rigid_body_divergence_from_an_elastic_one(cem):
+    # the LVF 1.2 design filter (eq. 3.53, 0.03 Hz) diverges at 0.44 rad/s (rigid-body/suspension: allowed of
+    # a LAC, §3.4.2); a gain of the wrong sign destabilizes the elastic modes, which the LAC set must catch
+    structure, modes = cem
+    spec = load_lvf_spec("lvf-1.2")
+    ev = evaluate_controller(lvf_controller(spec), structure, modes=modes, pfreq_modes=(7,), cpot_max=1.0)
+    assert not ev.closed_loop_stable and ev.requirements["elastic_modes_stable"]
+    assert ev.spectral_abscissa > 0 > ev.elastic_abscissa
+    import dataclasses
+
+    import control
+
+    def positive_feedback(sys):
+        return control.ss(sys.A, sys.B, -sys.C, -sys.D, sys.dt, inputs=list(sys.input_labels),
+                          outputs=list(sys.output_labels))
+
+    lac = lvf_controller(spec)
+    flipped = dataclasses.replace(lac, statespace=positive_feedback(lac.statespace),
+                                  discrete=positive_feedback(lac.discrete))
+    bad = evaluate_controller(flipped, structure, modes=modes, pfreq_modes=(7,), cpot_max=1.0)
+    assert bad.elastic_abscissa > 0 and not bad.requirements["elastic_modes_stable"]

@@ -33,11 +33,15 @@ def test_reproduce_writes_report_results_and_picture(reproduction):
     for name, table in CONTROLLERS:
         assert results["controllers"][name]["report"]["predicted_closed_loop"]  # the report's values beside ours
         assert f"{name} ({table})" in report
-    # the LVF gains designed beside Table 3.4 and the auto-tuned A1.4 beside the hand-tuned one
+    # the LVF gains designed beside Table 3.4; the tuned weights beside the printed ones; the LAC loops
     gains = [r for r in results["lvf_design"]["lvf-1.1"] if r["unit"] == "V/(in/s)"]
     assert len(gains) == 8 and gains[0]["table_3_4"] == 0.18661
-    assert set(results["auto_tune_h2_a1_4"]["hand"]) >= {"jp", "sigma_min_input", "rolloff_db"}
-    assert "## 9. Automatic weight tuning" in report
+    tuned = results["tuned_weights"]
+    for name, _ in CONTROLLERS:
+        assert tuned[name]["model"] == "cem_phase2" and tuned[name]["failed"] == []
+    assert set(tuned["lvf-1.2 design"]["requirements"]) == {"elastic_modes_stable", "controller_stable",
+                                                            "states_le_60"}
+    assert "## 9. Weights tuned for this model" in report
     # the time-domain tests: simulated beside the covariance and the report's measured values
     td = results["time_domain"]
     for name in ("h2-a1.4", "haclac-1.2", "hacpas-1.6.1.2"):

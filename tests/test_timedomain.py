@@ -236,6 +236,21 @@ def test_saved_damped_controller_keeps_its_layout(tmp_path, a14):
     assert (loaded.plant, loaded.layout) == ("damped", "phase2_60")
 
 
+def test_saved_lvf_keeps_its_lac_role(tmp_path):
+    from cemsim.control.lvf import lvf_controller
+    from cemsim.control.saved import load_controller, save_controller
+
+    path = tmp_path / "lvf.npz"
+    save_controller(lvf_controller("lvf-1.1"), path)
+    assert load_controller(path).role == "lac"
+    # a file written before the role key reads as a controller flown on its own
+    data = dict(np.load(path))
+    data.pop("role")
+    old = tmp_path / "old.npz"
+    np.savez(old, **data)
+    assert load_controller(old).role == "control"
+
+
 @pytest.mark.parametrize("change, key", [
     (lambda d: d.pop("Ac"), "Ac"),
     (lambda d: d.update(A=np.full((60, 60), np.nan)), "A"),
@@ -245,6 +260,7 @@ def test_saved_damped_controller_keeps_its_layout(tmp_path, a14):
     (lambda d: d.update(outputs=np.array([f"accel_{i}" for i in range(1, 9)])), "outputs"),
     (lambda d: d.update(plant=np.array("damped"), layout=np.array("")), "layout"),
     (lambda d: d.update(name=np.array([1, 2])), "name"),
+    (lambda d: d.update(role=np.array("boss")), "role"),
 ])
 def test_bad_saved_controller_files_name_the_key(tmp_path, a14, change, key):
     from cemsim.control.saved import load_controller, save_controller

@@ -32,6 +32,7 @@ from cemsim.control.weights import (
     second_order_rolloff,
     weight_channel,
 )
+from cemsim.errors import CemsimError
 
 __all__ = [
     "CONTROLLER_DIR", "Controller", "FilterSpec", "H2Spec", "REPORT_FILTERS", "REPORT_FILTER_SPECS", "SynthesisError",
@@ -54,10 +55,18 @@ def controller_kind(name_or_path):
     return kind
 
 
-def build_controller(name_or_path, modes):
-    """Load a controller file and build the controller: H2 synthesis on ``modes`` or the LVF law."""
+def build_controller(name_or_path, modes, tuned=False):
+    """Load a controller file and build the controller: H2 synthesis on ``modes`` or the LVF law.
+
+    ``tuned``: an H2 specification's ``[tuned]`` weight factors (:meth:`H2Spec.tuned`) instead of the report's
+    weights as printed.
+    """
     if controller_kind(name_or_path) == "lvf":
+        if tuned:
+            raise CemsimError(f"{name_or_path}: tuned weights belong to H2 specifications; an LVF's gains are "
+                              "redesigned with --optimize-gains")
         from cemsim.control.lvf import load_lvf_spec, lvf_controller
 
         return lvf_controller(load_lvf_spec(name_or_path))
-    return design_h2(load_h2_spec(name_or_path), modes)
+    spec = load_h2_spec(name_or_path)
+    return design_h2(spec.tuned() if tuned else spec, modes)

@@ -297,9 +297,15 @@ class ControllerEvaluation:
     closed_loop_match_share : dict report mode (str) -> share of the matched pole's modal energy in that mode
         (below 0.5 the match is doubtful: heavily damped, dense closed-loop spectra mix the modes)
     requirements : dict name -> bool
+        The requirement set of the controller's role (see :func:`evaluate_controller`).
     report : dict or None
         The report's numbers (:data:`REPORT`) and its reductions.
     timing_s : dict
+    role : str
+        ``"control"`` (§3.1.2 requirements) or ``"lac"`` (LVF inner loop, §3.4 LAC requirements).
+    elastic_abscissa : float
+        Largest real part (1/s) of the closed-loop poles above the suspension ("rigid-body") modes: those
+        with |s| above the geometric mean of report modes 6 and 7.
     """
 
     name: str
@@ -327,6 +333,8 @@ class ControllerEvaluation:
     settings: dict
     report: dict | None = None
     timing_s: dict = field(default_factory=dict)
+    role: str = "control"
+    elastic_abscissa: float = math.nan
 
     def as_dict(self):
         """JSON-ready dictionary (inf written as null)."""
@@ -400,7 +408,13 @@ class ControllerEvaluation:
             lines.append(f"{k:<6} {self.closed_loop_frequency_hz[k]:7.3f} {z:9.2f} "
                          f"{rv(['closed_loop_damping_pct', k]):>7} {sh:6.2f}{'  (doubtful match)' if sh < 0.5 else ''}")
         lines.append("")
-        lines.append("requirements: " + ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.requirements.items()))
+        if self.role == "lac":
+            lines.append(f"LAC requirements (report §3.4: an LVF inner loop; elastic-mode abscissa "
+                         f"{self.elastic_abscissa:+.4g} 1/s; margins, roll-off, pfreq and RMS above are reported, not "
+                         "required of it, §3.4.2, §3.4.4):")
+        else:
+            lines.append("requirements (report §3.1.2):")
+        lines.append("  " + ", ".join(f"{k} {'ok' if v else 'FAIL'}" for k, v in self.requirements.items()))
         lines.append("timing (s): " + ", ".join(f"{k} {v:.2f}" for k, v in self.timing_s.items()))
         return "\n".join(lines)
 
@@ -460,6 +474,18 @@ def loop_modal_damping(A, plant, states, dt=None):
     return closed_loop_modal_damping((T[:, None] * A) / T[None, :], plant.omega, modal_states=all_modal, dt=dt)
 
 
+def _elastic_abscissa(A, plant, index=None):
+    """Largest real part (1/s) of the eigenvalues of ``A`` with |s| above the suspension modes: the geometric mean
+    of report modes 6 and 7 (the plant's 6th and 7th kept modes when they are not identified)."""
+    index = _report_mode_index(plant) if index is None else index
+    w = np.sort(plant.omega)
+    w6 = plant.omega[index[6]] if 6 in index else w[min(5, w.size - 1)]
+    w7 = plant.omega[index[7]] if 7 in index else w[min(6, w.size - 1)]
+    lam = np.linalg.eigvals(A)
+    elastic = lam[np.abs(lam) > math.sqrt(w6 * w7)]
+    return float(np.max(elastic.real)) if elastic.size else -math.inf
+
+
 def _report_mode_index(plant):
     """Report (Table 2.1) mode number -> position in the plant's kept modes."""
     pos = {int(m): k for k, m in enumerate(plant.mode_numbers)}
@@ -503,6 +529,19 @@ def evaluate_controller(controller, structure=None, *, modes=None, plant=None, i
     Returns
     -------
     ControllerEvaluation
+
+    Notes
+    -----
+    The requirement set follows the controller's ``role``. A controller flown on its own (``"control"``: the
+    H2/LQG designs, HAC/LAC, HAC/PAS) is held to §3.1.2: closed-loop stability, sigma_min(I + L) >= 0.5 at the
+    inputs and outputs, roll-off >= 10 dB (at the HAC loop for HAC/LAC, §3.4.4; beyond the relaxed frequency
+    for HAC/PAS, §4.6.2), stability for +-15 % modal frequency changes, a stable controller of <= 60 states and
+    RMS thruster commands under 10 V. An LVF low-authority loop (``"lac"``) is held to what §3.4 asks of it:
+    its elastic modes stable (the LVF may "slightly destabilize" the rigid-body modes, which "the
+    HAC controller can then be designed to restabilize", §3.4.2), a stable controller of <= 60 states; it is
+    "not required to gain stabilize the elastic modes just outside the bandwidth of the HAC" (§3.4.4), so its
+    margins, roll-off, modal frequency stability and RMS are reported, not required. Its thruster-command
+    variance limit (0.5 V^2) is a constraint of the gain design (:mod:`cemsim.control.lvf_design`).
     """
     with single_thread_blas():
         return _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, rolloff_band_hz, pfreq_modes,
@@ -678,16 +717,25 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     timing["damping"] = time.perf_counter() - t
 
     states_limit = 60
-    requirements = {
-        "closed_loop_stable": bool(stable),
-        "input_margin_sigma_min_ge_0.5": margins["input"]["sigma_min"] >= 0.5,
-        "output_margin_sigma_min_ge_0.5": margins["output"]["sigma_min"] >= 0.5,
-        "rolloff_ge_10_db": bool(rolloff_required >= 10.0),
-        "pfreq_15pct": bool(pfreq_ok),
-        "controller_stable": bool(controller.is_stable()),
-        "states_le_60": controller.n_states <= states_limit,
-        "rms_thruster_lt_10_v": bool(max(volts) < 10.0),
-    }
+    role = getattr(controller, "role", "control")
+    elastic_abscissa = _elastic_abscissa(Acl, plant, index)
+    if role == "lac":
+        requirements = {
+            "elastic_modes_stable": bool(elastic_abscissa < 0),
+            "controller_stable": bool(controller.is_stable()),
+            "states_le_60": controller.n_states <= states_limit,
+        }
+    else:
+        requirements = {
+            "closed_loop_stable": bool(stable),
+            "input_margin_sigma_min_ge_0.5": margins["input"]["sigma_min"] >= 0.5,
+            "output_margin_sigma_min_ge_0.5": margins["output"]["sigma_min"] >= 0.5,
+            "rolloff_ge_10_db": bool(rolloff_required >= 10.0),
+            "pfreq_15pct": bool(pfreq_ok),
+            "controller_stable": bool(controller.is_stable()),
+            "states_le_60": controller.n_states <= states_limit,
+            "rms_thruster_lt_10_v": bool(max(volts) < 10.0),
+        }
     ref = REPORT.get(controller.name)
     if ref is not None:
         ref = {**ref, "reductions": report_reductions(controller.name)}
@@ -710,4 +758,4 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
         open_loop_arcsec=open_loop, rms_volts=volts, reduction=reduction, closed_loop_damping_pct=damping,
         closed_loop_frequency_hz=freq_cl, closed_loop_match_share=share, requirements=requirements,
         disturbance_intensity=float(intensity),
-        settings=settings, report=ref, timing_s=timing)
+        settings=settings, report=ref, timing_s=timing, role=role, elastic_abscissa=float(elastic_abscissa))

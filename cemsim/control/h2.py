@@ -27,6 +27,7 @@ i.e. u = -C y, as :mod:`cemsim.analysis` expects.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -547,6 +548,9 @@ class Controller:
         LVF gains (V/(in/s)) of the inner loop of HAC/LAC.
     rolloff_from_hz : float or None
         The specification's relaxed roll-off requirement (:class:`H2Spec`).
+    role : str
+        ``"control"`` (a controller flown on its own, held to the §3.1.2 requirements) or ``"lac"`` (an LVF
+        low-authority inner loop, held to the LAC requirements of §3.4; see :func:`evaluate_controller`).
     """
 
     name: str
@@ -563,6 +567,7 @@ class Controller:
     prefilter: tuple | None = field(default=None, repr=False, compare=False)
     inner_gains: tuple | None = None
     rolloff_from_hz: float | None = None
+    role: str = "control"
 
     @property
     def n_states(self):
@@ -627,6 +632,12 @@ class H2Spec:
         ``[requirements] rolloff_from_hz``: the roll-off requirement holds beyond this frequency only (HAC/PAS:
         the report relaxed it for the ~5 Hz bending mode, §4.6.2). None: over the whole roll-off band.
     file : str
+    tuned_factors : dict or None
+        ``[tuned] factors``: weight-group factors found by :func:`cemsim.control.tune.auto_tune` for
+        ``tuned_model`` (provenance "tuned"; the report's weights above stay as printed). :meth:`tuned`
+        applies them.
+    tuned_model, tuned_source : str or None
+        The structural model they were tuned on, and how (command, budget, date).
     """
 
     name: str
@@ -646,12 +657,29 @@ class H2Spec:
     inner_loop: str | None = None
     layout: str | None = None
     rolloff_from_hz: float | None = None
+    tuned_factors: dict | None = None
+    tuned_model: str | None = None
+    tuned_source: str | None = None
 
     def filter_tfs(self):
         return {k: f.transfer_function() for k, f in self.filters.items()}
 
+    def tuned(self):
+        """This specification with its ``[tuned]`` weight-group factors applied."""
+        if not self.tuned_factors:
+            raise ModelFileError(self.file, "tuned", "no tuned weight factors in this file: run "
+                                 f"`cemsim design {self.name} --auto-tune` to find them")
+        from cemsim.control.tune import scaled_spec
 
-_TOP_KEYS = {"controller", "design_model", "filters", "weights", "pseudo_integrator", "inner_loop", "requirements"}
+        spec = scaled_spec(self, self.tuned_factors)
+        note = ", ".join(f"{g} x{k:.4g}" for g, k in self.tuned_factors.items())
+        return dataclasses.replace(spec, source=f"{self.source}; tuned weights for {self.tuned_model} ({note}; "
+                                                f"{self.tuned_source})", tuned_factors=None)
+
+
+_TOP_KEYS = {"controller", "design_model", "filters", "weights", "pseudo_integrator", "inner_loop", "requirements",
+             "tuned"}
+_TUNED_KEYS = {"factors", "model", "source"}
 _REQUIREMENT_KEYS = {"rolloff_from_hz", "source"}
 _CONTROLLER_KEYS = {"name", "description", "source", "kind", "max_states"}
 _DESIGN_KEYS = {"keep_modes", "identified", "plant", "layout", "feedback", "sample_rate_hz", "discretization"}
@@ -782,6 +810,19 @@ def load_h2_spec(name_or_path):
         raise ModelFileError(file, "weights.w_xi", "modal disturbances with acceleration feedback are not supported: "
                              "the modal-force feedthrough into the accelerometers is not modelled (the report uses "
                              "W_xi = 0, footnote 4)")
+    tuned = raw.get("tuned")
+    tuned_factors = tuned_model = tuned_source = None
+    if tuned is not None:
+        _unknown(tuned, _TUNED_KEYS, file, "tuned.")
+        fac = tuned.get("factors")
+        if not isinstance(fac, dict) or not fac:
+            raise ModelFileError(file, "tuned.factors", "a table of weight-group factors, e.g. {z_los = 1.2}")
+        _unknown(fac, set(_WEIGHT_KEYS), file, "tuned.factors.")
+        tuned_factors = {g: _number(v, file, f"tuned.factors.{g}", positive=True) for g, v in fac.items()}
+        tuned_model, tuned_source = tuned.get("model"), tuned.get("source")
+        if not isinstance(tuned_model, str) or not tuned_model:
+            raise ModelFileError(file, "tuned.model", "name the structural model the factors were tuned on")
+        tuned_source = str(tuned_source or "")
     max_states = ctl.get("max_states", 60)
     if not isinstance(max_states, int) or max_states < 1:
         raise ModelFileError(file, "controller.max_states", f"must be a positive integer, got {max_states!r}")
@@ -791,7 +832,8 @@ def load_h2_spec(name_or_path):
         plant=plant, feedback=feedback,
         sample_rate_hz=_number(dm.get("sample_rate_hz", SAMPLE_RATE_HZ), file, "design_model.sample_rate_hz", True),
         discretization=method, filters=filters, weights=weights, max_states=max_states, file=file,
-        pseudo_integrator=pi, inner_loop=inner, layout=layout, rolloff_from_hz=rolloff_from)
+        pseudo_integrator=pi, inner_loop=inner, layout=layout, rolloff_from_hz=rolloff_from,
+        tuned_factors=tuned_factors, tuned_model=tuned_model, tuned_source=tuned_source)
 
 
 def design_h2(spec, modes=None, design_plant=None):

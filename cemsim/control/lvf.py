@@ -257,4 +257,4 @@ def lvf_controller(spec, *, min_gain=0.0):
     sys = control.ss(A, B, C, D, inputs=inputs, outputs=outputs, states=states,
                      name=spec.name.replace(".", "_").replace("-", "_"))
     return Controller(spec.name, sys, discretize(sys, spec.sample_rate_hz, spec.discretization),
-                      spec.sample_rate_hz, spec.discretization)
+                      spec.sample_rate_hz, spec.discretization, role="lac")

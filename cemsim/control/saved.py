@@ -4,7 +4,8 @@
 The file holds the discrete controller that the 350 Hz real-time computer runs (``A B C D dt``, u = -(C x + D y)),
 its continuous form (``Ac Bc Cc Dc``), the signal names (inputs ``accel_1..8`` in in/s^2 or ``vel_*`` in in/s,
 outputs ``thruster_1..8`` in V), the plant it was designed for (``undamped`` or ``damped`` with a damper
-``layout``) and a format version. Reading checks every key, shape and value and names the file and key of
+``layout``), its role (``control`` or ``lac``, an LVF inner loop; optional, files without it are
+``control``) and a format version. Reading checks every key, shape and value and names the file and key of
 whatever is wrong (:class:`~cemsim.errors.ModelFileError`).
 """
 
@@ -40,6 +41,7 @@ def save_controller(controller, path):
         inputs=np.array(list(d.input_labels)), outputs=np.array(list(d.output_labels)),
         name=np.array(controller.name), plant=np.array(getattr(controller, "plant", "undamped")),
         layout=np.array(getattr(controller, "layout", None) or ""), method=np.array(controller.method),
+        role=np.array(getattr(controller, "role", "control")),
         convention=np.array(_CONVENTION), input_units=np.array("in/s^2 (accel_*), in/s (vel_*)"),
         output_units=np.array("V"),
     )
@@ -106,6 +108,7 @@ def load_controller(path):
         outputs = [str(s) for s in _array(npz, path, "outputs")]
         name, plant, layout = (_text(npz, path, k) for k in ("name", "plant", "layout"))
         method = _text(npz, path, "method")
+        role = _text(npz, path, "role") if "role" in npz.files else "control"  # optional: files before it
     if not (dt > 0):
         raise ModelFileError(path, "dt", f"sample period must be positive, got {dt}")
     for keys in (("A", "B", "C", "D"), ("Ac", "Bc", "Cc", "Dc")):
@@ -123,13 +126,15 @@ def load_controller(path):
         raise ModelFileError(path, "plant", f"must be 'undamped' or 'damped', not {plant!r}")
     if plant == "damped" and not layout:
         raise ModelFileError(path, "layout", "a controller for the damped plant names its damper layout")
+    if role not in ("control", "lac"):
+        raise ModelFileError(path, "role", f"must be 'control' or 'lac', not {role!r}")
     sysname = name.replace(".", "_")  # python-control refuses '.' in system names
     cont = control.ss(mats["Ac"], mats["Bc"], mats["Cc"], mats["Dc"], 0, inputs=inputs, outputs=outputs,
                       name=sysname)
     disc = control.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt, inputs=inputs, outputs=outputs,
                       name=f"{sysname}_d")
     return Controller(name=name, statespace=cont, discrete=disc, sample_rate_hz=1.0 / dt, method=method,
-                      plant=plant, layout=layout or None)
+                      plant=plant, layout=layout or None, role=role)
 
 
 def controller_from(name_or_path, modes=None):
