@@ -4,8 +4,10 @@ The disturbance is zero-mean Gaussian, band-limited to 1-10 Hz by an explicit sh
 (:func:`cemsim.analysis.band_limited_noise_filter`), of equal intensity on all eight thruster commands
 (report §3.1.1). The RMS of the OSS LOS outputs comes from the Lyapunov equation of the plant
 (thrusters -> LOS) in series with the filter. The intensity is a setting; by default it is calibrated
-once so that the undamped predicted OSS #1 x LOS equals the report's 167.3 arc-sec (Table 3.1), and all
-other numbers are predictions.
+once so that the undamped predicted OSS #1 x LOS equals the report's 167.3 arc-sec (Table 3.1). Which of
+the other numbers are predictions depends on the model: cem_phase2 fits the five undamped ratios to OSS #1 x
+as calibration targets (``[[extras.los_ratio_targets]]``, models/README.md), so its undamped column is a fit
+and its damped column (Table 4.17) a prediction; ``fitted_ratios`` in the result lists the fitted outputs.
 """
 
 from __future__ import annotations
@@ -35,6 +37,13 @@ def _los_rms(plant, intensity, filter_order):
     noise = band_limited_noise_filter(1.0, 10.0, order=filter_order)
     result = covariance_rms(sys, intensity, shaping_filter=noise)
     return {k: float(result.rms[i]) / ARCSEC for i, k in enumerate(KEYS)}
+
+
+def fitted_ratios(structure):
+    """Outputs whose undamped RMS ratio to OSS #1 x the structure's model was calibrated to (its
+    ``[[extras.los_ratio_targets]]`` with reference ``oss1x``): for those Table 3.1 is a fit, not a prediction."""
+    targets = getattr(structure.definition, "extras", {}).get("los_ratio_targets", [])
+    return sorted(str(t["output"]) for t in targets if t.get("reference") == CALIBRATION_TARGET[0])
 
 
 def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identified=True, modes=None):
@@ -73,7 +82,8 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
            "calibration": f"{CALIBRATION_TARGET[0]} = {CALIBRATION_TARGET[1]} arc-sec (Table 3.1)" if calibrated
            else None,
            "report": {"table_3_1": TABLE_3_1, "table_4_17": TABLE_4_17},
-           "ratio_to_table_3_1": {k: rms[k] / TABLE_3_1["predicted"][k] for k in KEYS}, "damped": None}
+           "ratio_to_table_3_1": {k: rms[k] / TABLE_3_1["predicted"][k] for k in KEYS}, "damped": None,
+           "fitted_ratios": fitted_ratios(structure)}
     if damped:
         dplant = damped_plant(structure, layout=damped)
         drms = _los_rms(dplant, intensity, filter_order)

@@ -197,7 +197,11 @@ def _openloop_section(structure, modes):
     lines = ["", "## 6. Open-loop RMS LOS, 1-10 Hz random thruster disturbances (Tables 3.1 and 4.17)", "",
              f"Lyapunov RMS of the plant (Table 2.1 identified frequencies and damping) with a 4th-order 1-10 Hz "
              f"band-pass on equal-intensity thruster commands; the intensity is calibrated once on "
-             f"{r['calibration']}, every other number is a prediction. Damped: banded MSE damping of phase2_60.", "",
+             f"{r['calibration']}. "
+             + (f"The undamped {', '.join(r['fitted_ratios'])} are fitted: the model is calibrated to their Table 3.1 "
+                "ratios to oss1x (weight 0.03 inside a factor 1.5; models/README.md). The damped column is a "
+                "prediction. " if r["fitted_ratios"] else "Every other number is a prediction. ")
+             + "Damped: banded MSE damping of phase2_60.", "",
              "| output | cemsim | Table 3.1 predicted | ratio | Table 3.1 measured | cemsim damped | "
              "Table 4.17 predicted | ratio | Table 4.17 measured |", "|---|---|---|---|---|---|---|---|---|"]
     d = r["damped"]
@@ -385,8 +389,8 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
     from cemsim import fullsim
     from cemsim.control.evaluate import KEYS, REPORT, evaluation_plant
     from cemsim.timedomain import cpot_test, decay_test, dwell_test, random_test
+    from cemsim.timedomain.experiments import report_mode_frequencies
 
-    first3 = (1.775, 2.432, 3.042)  # Table 2.1 ID frequencies of modes 7-9
     lines = ["", "## 10. Time-domain tests (report §3.3.5, §3.4.4, §4.6.2)", "",
              "Each controller's discrete form (Tustin, 350 Hz) runs in a digital loop with the exact zero-order-hold "
              "model of its evaluation plant and an exact one-sample computational delay (`cemsim simulate`). Random "
@@ -425,7 +429,8 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
               "report |", "|---|---|---|---|---|"]
     for name in TIME_DOMAIN_CONTROLLERS:
         k, plant = controllers[name], plants[name]
-        dec = decay_test(plant, k, first3, gain=1.0)
+        # the sines sit at the plant's own first three elastic modes (Table 2.3's for the damped plant)
+        dec = decay_test(plant, k, report_mode_frequencies(plant), gain=1.0)
         cp = cpot_test(plant, k, intensity, duration_s=40.0, seed=2)
         results[name].update(decay=dec, cpot=cp)
         ref = REPORT.get(name, {})
@@ -434,7 +439,7 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
                  for row in dec.modes]
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {cp.unstable_gain:g}, {cp.eigenvalue_limit:.2f}, "
                      f"{ref.get('cpot_limit') or '-'} |")
-    dwell = dwell_test(plants["h2-a1.4"], controllers["h2-a1.4"], first3)
+    dwell = dwell_test(plants["h2-a1.4"], controllers["h2-a1.4"], report_mode_frequencies(plants["h2-a1.4"]))
     results["dwell_h2-a1.4"] = dwell
     try:
         from cemsim.viz.plots import plot_dwell

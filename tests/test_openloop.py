@@ -45,3 +45,21 @@ def test_openloop_cli_json(capsys):
 
     out = json.loads(capsys.readouterr().out)
     assert set(out["rms_arcsec"]) == set(KEYS) and out["disturbance_intensity"] > 0
+
+
+def test_fitted_ratios_are_declared(result, capsys):
+    # cem_phase2 is calibrated to the five Table 3.1 ratios: the result and the text say they are fitted
+    assert result["fitted_ratios"] == ["oss1y", "oss2x", "oss2y", "oss4x", "oss4y"]
+    assert main(["openloop"]) == 0
+    assert "those undamped values are fitted, not predicted" in capsys.readouterr().out
+
+
+def test_a_model_without_ratio_targets_fits_none():
+    import dataclasses
+
+    from cemsim.openloop import fitted_ratios
+
+    structure = build_structure()
+    extras = {k: v for k, v in structure.definition.extras.items() if k != "los_ratio_targets"}
+    bare = dataclasses.replace(structure, definition=dataclasses.replace(structure.definition, extras=extras))
+    assert fitted_ratios(bare) == []
