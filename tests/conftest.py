@@ -38,6 +38,22 @@ def run_cli(argv, capsys):
     return code, out, err
 
 
+def assert_at_least_as_good(evaluation, reference):
+    """Issue 6: a controller's average RMS LOS reductions (x and y) are at least the reference controller's."""
+    for axis in ("average_x", "average_y"):
+        assert evaluation.reduction[axis] >= reference.reduction[axis], axis
+
+
+def assert_further_reduction(evaluation, reference, x=0.20, y=0.35):
+    """Issue 6: the RMS LOS of ``evaluation`` is lower than ``reference``'s by at least ``x`` / ``y`` on average
+    over the x / y outputs (HAC/PAS against H2 A1.4; report: 30 % and 50 %)."""
+    from cemsim.control.evaluate import KEYS
+
+    further = {k: 1 - evaluation.rms_arcsec[k] / reference.rms_arcsec[k] for k in KEYS}
+    assert np.mean([further[k] for k in KEYS if k.endswith("x")]) >= x
+    assert np.mean([further[k] for k in KEYS if k.endswith("y")]) >= y
+
+
 def build(raw, name="test"):
     """Load a model dictionary and build its structural model (static equilibrium and matrices)."""
     return build_structure(model_from_dict(copy.deepcopy(raw), file=f"<{name}>"))

@@ -11,9 +11,10 @@ import re
 
 import numpy as np
 import pytest
+from conftest import assert_at_least_as_good, assert_further_reduction
 
 from cemsim.control import design_h2, h2_cost, load_h2_spec, lqg_synthesis
-from cemsim.control.evaluate import KEYS, evaluate_controller
+from cemsim.control.evaluate import evaluate_controller
 from cemsim.control.lvf import load_lvf_spec, pseudo_integrator
 from cemsim.errors import ModelFileError
 from cemsim.plant import plant_from_modes
@@ -222,17 +223,12 @@ def test_hacpas_is_evaluated_on_the_damped_plant(evaluations):
 
 @pytest.mark.parametrize("name", ["haclac-1.1", "haclac-1.2"])
 def test_haclac_at_least_as_good_as_a14(evaluations, name):
-    e, a14 = evaluations[name], evaluations["h2-a1.4"]
-    assert e.reduction["average_x"] >= a14.reduction["average_x"]
-    assert e.reduction["average_y"] >= a14.reduction["average_y"]
+    assert_at_least_as_good(evaluations[name], evaluations["h2-a1.4"])
 
 
 def test_hacpas_further_reduction_relative_to_a14(evaluations):
     # issue 6: at least a further 20 % (x) and 35 % (y) relative to A1.4 (report: 30 % and 50 %)
-    pas, a14 = evaluations["hacpas-1.6.1.2"], evaluations["h2-a1.4"]
-    further = {k: 1 - pas.rms_arcsec[k] / a14.rms_arcsec[k] for k in KEYS}
-    assert np.mean([further[k] for k in KEYS if k.endswith("x")]) >= 0.20
-    assert np.mean([further[k] for k in KEYS if k.endswith("y")]) >= 0.35
+    assert_further_reduction(evaluations["hacpas-1.6.1.2"], evaluations["h2-a1.4"])
 
 
 def test_hacpas_reductions_beside_table_4_18(evaluations):

@@ -8,11 +8,11 @@ check that the shipped factors do meet every requirement on the model they name,
 comparisons to the tuned set.
 """
 
-import numpy as np
 import pytest
+from conftest import assert_at_least_as_good, assert_further_reduction
 
 from cemsim.control import build_controller, load_h2_spec
-from cemsim.control.evaluate import KEYS, evaluate_controller
+from cemsim.control.evaluate import evaluate_controller
 from cemsim.errors import ModelFileError
 
 H2_SPECS = ("h2-a1.4", "h2-v1.1", "haclac-1.1", "haclac-1.2", "hacpas-1.6.1.2")
@@ -64,16 +64,11 @@ def test_tuned_a14_reduction_y(tuned):
 
 @pytest.mark.parametrize("name", ["haclac-1.1", "haclac-1.2"])
 def test_tuned_haclac_at_least_as_good_as_tuned_a14(tuned, name):
-    e, a14 = tuned[name], tuned["h2-a1.4"]
-    assert e.reduction["average_x"] >= a14.reduction["average_x"]
-    assert e.reduction["average_y"] >= a14.reduction["average_y"]
+    assert_at_least_as_good(tuned[name], tuned["h2-a1.4"])
 
 
 def test_tuned_hacpas_further_reduction_relative_to_tuned_a14(tuned):
-    pas, a14 = tuned["hacpas-1.6.1.2"], tuned["h2-a1.4"]
-    further = {k: 1 - pas.rms_arcsec[k] / a14.rms_arcsec[k] for k in KEYS}
-    assert np.mean([further[k] for k in KEYS if k.endswith("x")]) >= 0.20
-    assert np.mean([further[k] for k in KEYS if k.endswith("y")]) >= 0.35
+    assert_further_reduction(tuned["hacpas-1.6.1.2"], tuned["h2-a1.4"])
 
 
 @pytest.mark.parametrize("table, message", [
