@@ -1,9 +1,10 @@
 """Modal-form frequency response of the CEM plant against python-control's ``frequency_response``.
 
 Target (issue 5): the 8 x 14 response (8 thruster commands -> 8 accelerometers + 6 OSS LOS) at 2,000
-frequencies for the modes below 30 Hz (65-66 of them) in under 50 ms, including the thruster, Bessel
-filter and Padé delay blocks. Baseline, measured in the same run: python-control 0.10's
-``frequency_response`` of ``plant.to_statespace()`` (the same 172-state system; slycot ``tb05ad``).
+frequencies for 65 modes in under 50 ms, including the thruster, Bessel filter and Padé delay blocks. The
+plant keeps every mode below 30 Hz, at least the issue's 65 (74 with the current cem_phase2: a larger
+problem than the target's). Baseline, measured in the same run: python-control 0.10's
+``frequency_response`` of ``plant.to_statespace()`` (the same system; slycot ``tb05ad``).
 The two must agree to 1e-7 of each channel's peak (python-control is the looser of the two routes;
 see tests/test_plant.py).
 
@@ -42,7 +43,7 @@ def run(repeats=3):
     peak = np.abs(modal.response).max(axis=2, keepdims=True)
     error = float(np.max(np.abs(pc - modal.response) / (np.abs(modal.response) + peak)))
     shape = list(modal.response.shape)
-    passed = bool(t_modal < TARGET_S and shape == [14, 8, 2000] and 60 <= plant.n_modes <= 70 and error < 1e-7)
+    passed = bool(t_modal < TARGET_S and shape == [14, 8, 2000] and plant.n_modes >= 65 and error < 1e-7)
     return {
         "benchmark": "frf",
         "passed": passed,
