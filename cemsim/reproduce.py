@@ -353,7 +353,7 @@ def _tuned_section(structure, modes, printed):
         f = spec.tuned_factors
         row(name, "report (printed)", "1 / 1 / 1", printed[name])
         failed = row(name, "tuned", f"{f['z_los']:.3g} / {f['z_u']:.3g} / {f['w_y']:.3g}", r)
-        out[name] = {"factors": f, "model": spec.tuned_model, "source": spec.tuned_source,
+        out[name] = {"factors": f, "model": spec.tuned_model, "source": spec.tuned_source, "role": r.role,
                      "requirements": r.requirements, "failed": failed, "reduction": r.reduction,
                      "rms_arcsec": r.rms_arcsec, "rms_volts": r.rms_volts, "margins": r.margins,
                      "rolloff_db": r.rolloff.get("beyond_required_from_db", r.rolloff_db), "cpot_limit": r.cpot_limit,
@@ -368,7 +368,8 @@ def _tuned_section(structure, modes, printed):
     for name in ("lvf-1.1", "lvf-1.2"):
         designed = load_lvf_spec(name)
         for label, spec in (("design (eq. 3.53)", designed), ("flown (eq. 3.51)", designed.flown())):
-            r = evaluate_controller(lvf_controller(spec), structure, modes=modes)
+            # the table shows no modal-frequency or CPOT scan (not LAC requirements): one mode, no gain scan
+            r = evaluate_controller(lvf_controller(spec), structure, modes=modes, pfreq_modes=(7,), cpot_max=1.0)
             d = r.closed_loop_damping_pct
             failed = [k for k, ok in r.requirements.items() if not ok]
             stable = "stable" if r.closed_loop_stable else f"unstable (abscissa {r.spectral_abscissa:+.3f} 1/s)"

@@ -38,6 +38,17 @@ def run_cli(argv, capsys):
     return code, out, err
 
 
+@pytest.fixture(scope="session")
+def reproduction(tmp_path_factory):
+    """The folder of one ``cemsim reproduce --json`` run (about 3 min), shared by the session: tests/test_reproduce.py
+    checks the report, tests/test_tuned.py reads the tuned designs' evaluations from its results.json."""
+    from cemsim.cli import main
+
+    out = tmp_path_factory.mktemp("reproduction")
+    assert main(["reproduce", "--out", str(out), "--json"]) == 0
+    return out
+
+
 def assert_at_least_as_good(evaluation, reference):
     """Issue 6: a controller's average RMS LOS reductions (x and y) are at least the reference controller's."""
     for axis in ("average_x", "average_y"):

@@ -8,13 +8,6 @@ from cemsim.cli import main
 from cemsim.reproduce import CONTROLLERS, TABLE_4_7
 
 
-@pytest.fixture(scope="module")
-def reproduction(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduction")
-    assert main(["reproduce", "--out", str(out), "--json"]) == 0
-    return out
-
-
 def test_reproduce_writes_report_results_and_picture(reproduction):
     report = (reproduction / "report.md").read_text()
     results = json.loads((reproduction / "results.json").read_text())

@@ -5,24 +5,28 @@ The report tuned its weights by hand on LaRC's model; on this reconstruction its
 ``cemsim design NAME --auto-tune`` (cemsim.control.tune) finds weight-group factors that meet them on
 cem_phase2; the factors it found are written in each file's [tuned] table and used by ``--tuned``. These tests
 check that the shipped factors do meet every requirement on the model they name, and put the issue's expected
-comparisons to the tuned set.
+comparisons to the tuned set. The full evaluations of the tuned designs (build_controller(..., tuned=True),
+evaluate_controller on the full plant) are read from the session's reproduction run (section 9 makes them),
+so that they are computed once; the CLI test below designs and evaluates one on its own.
 """
+
+import json
+from types import SimpleNamespace
 
 import pytest
 from conftest import assert_at_least_as_good, assert_further_reduction
 
-from cemsim.control import build_controller, load_h2_spec
-from cemsim.control.evaluate import evaluate_controller
+from cemsim.control import load_h2_spec
 from cemsim.errors import ModelFileError
 
 H2_SPECS = ("h2-a1.4", "h2-v1.1", "haclac-1.1", "haclac-1.2", "hacpas-1.6.1.2")
 
 
 @pytest.fixture(scope="module")
-def tuned(cem_structure, cem_modes):
-    assert cem_structure.definition.name == "cem_phase2"
-    return {name: evaluate_controller(build_controller(name, cem_modes, tuned=True), cem_structure, modes=cem_modes)
-            for name in H2_SPECS}
+def tuned(reproduction):
+    results = json.loads((reproduction / "results.json").read_text())
+    assert results["model"] == "cem_phase2"
+    return {name: SimpleNamespace(**results["tuned_weights"][name]) for name in H2_SPECS}
 
 
 @pytest.mark.parametrize("name", H2_SPECS)
@@ -45,8 +49,9 @@ def test_tuned_factors_are_declared_for_this_model(name):
 def test_tuned_designs_meet_every_requirement(tuned, name):
     e = tuned[name]
     print(f"\n{name} tuned: sigma_min {e.margins['input']['sigma_min']:.3f} / {e.margins['output']['sigma_min']:.3f}, "
-          f"roll-off {e.rolloff.get('beyond_required_from_db', e.rolloff_db):.2f} dB, CPOT {e.cpot_limit:.2f}, "
+          f"roll-off {e.rolloff_db:.2f} dB, CPOT {e.cpot_limit:.2f}, "
           f"reduction x {100 * e.reduction['average_x']:.1f} % y {100 * e.reduction['average_y']:.1f} %")
+    assert e.model == "cem_phase2" and e.factors == load_h2_spec(name).tuned_factors
     assert e.role == "control" and len(e.requirements) == 8
     assert all(e.requirements.values()), {k: v for k, v in e.requirements.items() if not v}
 
