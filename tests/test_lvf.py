@@ -267,7 +267,7 @@ def test_lvf_is_held_to_the_lac_requirements(lvf11, flown):
     assert "LAC requirements" in lvf11.summary()
 
 
-def test_lac_elastic_stability_tells_a_rigid_body_divergence_from_an_elastic_one(cem):
+def test_lac_elastic_stability_tells_a_rigid_body_divergence_from_an_elastic_one(cem, open_loop_zeta_pct):
     # the LVF 1.2 design filter (eq. 3.53, 0.03 Hz) diverges at 0.44 rad/s (rigid-body/suspension: allowed of
     # a LAC, §3.4.2); a gain of the wrong sign destabilizes the elastic modes, which the LAC set must catch
     structure, modes = cem
@@ -275,6 +275,9 @@ def test_lac_elastic_stability_tells_a_rigid_body_divergence_from_an_elastic_one
     ev = evaluate_controller(lvf_controller(spec), structure, modes=modes, pfreq_modes=(7,), cpot_max=1.0)
     assert not ev.closed_loop_stable and ev.requirements["elastic_modes_stable"]
     assert ev.spectral_abscissa > 0 > ev.elastic_abscissa
+    # and its elastic modes are damped, which is what a LAC is for (the matching works on the unstable loop too)
+    for k in ("7", "8", "9", "20"):
+        assert ev.closed_loop_damping_pct[k] >= 2 * open_loop_zeta_pct[k], k
     import dataclasses
 
     import control

@@ -705,7 +705,8 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     # closed-loop damping of the dominant modes (eigenvector matching on the modal coordinates)
     t = time.perf_counter()
     damping, freq_cl, share = {}, {}, {}
-    if stable:
+    role = getattr(controller, "role", "control")
+    if stable or role == "lac":  # a LAC's elastic-mode damping counts even when a rigid-body pole diverges
         clm = loop_modal_damping(Acl, plant, states)
         for m in damping_modes:
             if m not in index:  # not identified in this plant (report mode 23 has no match in cem_phase2)
@@ -717,7 +718,6 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     timing["damping"] = time.perf_counter() - t
 
     states_limit = 60
-    role = getattr(controller, "role", "control")
     elastic_abscissa = _elastic_abscissa(Acl, plant, index)
     if role == "lac":
         requirements = {
