@@ -151,14 +151,20 @@ def test_fast_band_stiffness_swap_matches_a_full_rebuild():
     idx, _ = damper_members(structure, layout)
     k = structure.layout.member_stiffness.copy()
     k[idx] *= 0.7
-    # the fast path keeps the static state of the nominal struts; a rebuild finds the (slightly sagged)
-    # static state of the softer dampers: the difference is second order in the static deflection
+    # a rebuild finds the (slightly sagged) static state of the softer dampers in exudyn; the fast path moves
+    # the nominal static state there by one Newton step (StructuralModel.with_member_stiffness)
     from cemsim.modal import solve_modes
 
     fast = solve_modes(structure.with_member_stiffness(idx, k[idx]))
     full = solve_modes(build_structure(structure.definition, member_stiffness=k))
     n = min(len(fast), len(full))
     np.testing.assert_allclose(fast.freq_hz[:n], full.freq_hz[:n], rtol=3e-4)
+    # the one-step static update is what brings it there: without it the swap keeps the nominal static state
+    frozen = solve_modes(structure.with_member_stiffness(idx, k[idx], static_update=False))
+    m = min(n, len(frozen))
+    error_updated = np.max(np.abs(fast.freq_hz[:m] / full.freq_hz[:m] - 1))
+    error_frozen = np.max(np.abs(frozen.freq_hz[:m] / full.freq_hz[:m] - 1))
+    assert error_updated < 0.5 * error_frozen, (error_updated, error_frozen)
 
 
 @pytest.mark.parametrize("groups, message", [

@@ -190,8 +190,8 @@ class StructuralModel:
         re-solving the static equilibrium in exudyn for each band would dominate its cost. Here the static
         state is updated by one Newton step instead: the changed members' static elongation e = N/k now
         carries (k_new - k_old) e more tension, the tangent stiffness K_e + K_g takes up that load
-        (K_t du = r), and the geometry, member and spring forces move by du before M, K_e and K_g are
-        reassembled; the payload attachment forces (they carry the unchanged payload weights) are kept.
+        (K_t du = r), and the geometry and the member forces move by du before K_e and K_g are reassembled
+        (M does not change); the payload attachment forces, which carry the unchanged payload weights, are kept.
         Against a full exudyn rebuild, for the 60 phase2_60 struts 30 % softer (tests/test_mse.py), every
         frequency agrees within 8e-5 (the roll pendulum within 1e-5); ``static_update=False`` keeps the old
         static state and geometry and is 3.0e-4 off at the roll pendulum. ``K_exudyn`` is dropped: it no
