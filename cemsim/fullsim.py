@@ -57,8 +57,8 @@ DEFAULT_STIFFNESS_DAMPING = 2e-4
 #: the modes below 120 Hz (4 s, LVF 1.1 closed loop, gimbal-mass recalibrated model), the worst
 #: accelerometer goes 9.8 / 4.8 / 1.9 % at h = 1/2800 / 5600 / 11200 s: the integrator, not the modal
 #: truncation, dominated at 1/2800 s (15.1 % against the 30 Hz model, 10.2 % at 1/5600 s). 1/5600 s is the
-#: compromise with the cost: real-time factor ~0.14 (4 s simulated in ~29 s wall on the shared 2-core
-#: machine).
+#: compromise with the cost: real-time factor 0.11-0.14 (4 s simulated in 29-35 s wall on the shared
+#: 2-core machine).
 DEFAULT_STEPS_PER_SAMPLE = 16
 
 N_THRUSTERS = 8
