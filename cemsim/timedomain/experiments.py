@@ -64,6 +64,16 @@ def _disturbance(n, dt, intensity, band_hz, order, rng, n_inputs=8):
     return np.asarray(control.forced_response(flt, T=t, U=w.T).outputs).reshape(n_inputs, -1).T, flt
 
 
+def _summary(result):
+    """JSON-ready dict of a test result's summary fields, in field order: the records (the fields declared with
+    ``repr=False``: time histories, FRFs, response names) are left out."""
+    import dataclasses
+
+    from cemsim.jsonable import jsonable
+
+    return jsonable({f.name: getattr(result, f.name) for f in dataclasses.fields(result) if f.repr})
+
+
 @dataclass(frozen=True)
 class RandomResult:
     """A random test: RMS over the record (after ``settle_s``) and the covariance of the same discrete loop."""
@@ -83,9 +93,7 @@ class RandomResult:
     history: dict = field(default=None, repr=False, compare=False)
 
     def as_dict(self):
-        from cemsim.jsonable import jsonable
-
-        return jsonable({k: v for k, v in self.__dict__.items() if k != "history"})
+        return _summary(self)
 
 
 @_one_blas_thread
@@ -179,9 +187,7 @@ class DwellResult:
     rms_open_loop_arcsec: dict = None
 
     def as_dict(self):
-        from cemsim.jsonable import jsonable
-
-        return jsonable({k: v for k, v in self.__dict__.items() if k not in ("t", "los", "u", "los_open_loop")})
+        return _summary(self)
 
 
 @_one_blas_thread
@@ -247,13 +253,10 @@ class DecayResult:
     modes: list  # dicts: report_mode, model_hz, model_zeta_pct, era_hz, era_zeta_pct
     t: np.ndarray = field(repr=False)
     response: np.ndarray = field(repr=False)
-    outputs: tuple = ()
+    outputs: tuple = field(default=(), repr=False)  # names of the response columns
 
     def as_dict(self):
-        from cemsim.jsonable import jsonable
-
-        return jsonable({"controller": self.controller, "gain": self.gain, "frequencies_hz": self.frequencies_hz,
-                         "order": self.order, "modes": self.modes})
+        return _summary(self)
 
 
 def _report_mode_positions(plant, report_modes):
@@ -358,10 +361,7 @@ class FrfResult:
     frf: np.ndarray = field(repr=False)
 
     def as_dict(self):
-        from cemsim.jsonable import jsonable
-
-        return jsonable({"controller": self.controller, "duration_s": self.duration_s, "order": self.order,
-                         "modes": self.modes})
+        return _summary(self)
 
 
 @_one_blas_thread
@@ -427,9 +427,7 @@ class CpotResult:
     eigenvalue_limit: float
 
     def as_dict(self):
-        from cemsim.jsonable import jsonable
-
-        return jsonable(self.__dict__)
+        return _summary(self)
 
 
 @_one_blas_thread
