@@ -474,15 +474,14 @@ def loop_modal_damping(A, plant, states, dt=None):
     return closed_loop_modal_damping((T[:, None] * A) / T[None, :], plant.omega, modal_states=all_modal, dt=dt)
 
 
-def _elastic_abscissa(A, plant, index=None):
-    """Largest real part (1/s) of the eigenvalues of ``A`` with |s| above the suspension modes: the geometric mean
+def _elastic_abscissa(poles, plant, index=None):
+    """Largest real part (1/s) of the closed-loop ``poles`` with |s| above the suspension modes: the geometric mean
     of report modes 6 and 7 (the plant's 6th and 7th kept modes when they are not identified)."""
     index = _report_mode_index(plant) if index is None else index
     w = np.sort(plant.omega)
     w6 = plant.omega[index[6]] if 6 in index else w[min(5, w.size - 1)]
     w7 = plant.omega[index[7]] if 7 in index else w[min(6, w.size - 1)]
-    lam = np.linalg.eigvals(A)
-    elastic = lam[np.abs(lam) > math.sqrt(w6 * w7)]
+    elastic = poles[np.abs(poles) > math.sqrt(w6 * w7)]
     return float(np.max(elastic.real)) if elastic.size else -math.inf
 
 
@@ -609,7 +608,8 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
         return close_loop_matrices(P, Kmat, nm, k)[0]
 
     Acl, Bcl, Ccl, Dcl = close_loop_matrices(Pm, Kmat, nm)
-    abscissa = _abscissa(Acl, False)
+    poles = np.linalg.eigvals(Acl)
+    abscissa = float(np.max(poles.real))
     stable = abscissa < 0
     Pz = zoh_discretize(*Pm, plant.sample_period)
     disc_stable = _abscissa(close_loop_matrices(Pz, Kdmat, nm)[0], True) < 0
@@ -718,7 +718,7 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     timing["damping"] = time.perf_counter() - t
 
     states_limit = 60
-    elastic_abscissa = _elastic_abscissa(Acl, plant, index)
+    elastic_abscissa = _elastic_abscissa(poles, plant, index)
     if role == "lac":
         requirements = {
             "elastic_modes_stable": bool(elastic_abscissa < 0),
