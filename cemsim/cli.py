@@ -549,7 +549,8 @@ def _design(args):
     if args.tuned:
         from cemsim.control.h2 import load_h2_spec
 
-        load_h2_spec(args.controller).tuned()  # a file without [tuned] fails before the model is built
+        tuned_spec = load_h2_spec(args.controller)
+        tuned_spec.tuned()  # a file without [tuned] fails before the model is built
     if (args.optimize_gains or args.save_spec) and kind != "lvf":
         raise CemsimError(f"--optimize-gains/--save-spec design LVF gains; {args.controller} is {kind!r}")
     if args.save_spec and not args.optimize_gains:
@@ -592,9 +593,7 @@ def _design(args):
         controller = build_controller(args.controller, modes, tuned=args.tuned)
         result = evaluate_controller(controller, structure, modes=modes)
         if args.tuned:
-            from cemsim.control.h2 import load_h2_spec
-
-            spec = load_h2_spec(args.controller)
+            spec = tuned_spec
             model = structure.definition.name
             extra["tuned"] = {"factors": spec.tuned_factors, "model": spec.tuned_model, "source": spec.tuned_source}
             text.append(f"Tuned weights of {spec.name} for {spec.tuned_model}: "
