@@ -73,11 +73,11 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
 
     plant = plant_from_modes(solve_modes(structure) if modes is None else modes, identified=identified)
     calibrated = intensity is None
+    unit = _los_rms(plant, 1.0, filter_order)  # the RMS goes as the square root of the intensity
     if calibrated:
-        unit = _los_rms(plant, 1.0, filter_order)
         key, target = CALIBRATION_TARGET
         intensity = (target / unit[key]) ** 2
-    rms = _los_rms(plant, intensity, filter_order)
+    rms = {k: float(v * np.sqrt(intensity)) for k, v in unit.items()}
     out = {"rms_arcsec": rms, "disturbance_intensity": float(intensity), "calibrated": calibrated,
            "calibration": f"{CALIBRATION_TARGET[0]} = {CALIBRATION_TARGET[1]} arc-sec (Table 3.1)" if calibrated
            else None,
