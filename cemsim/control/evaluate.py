@@ -35,8 +35,8 @@ import numpy as np
 from cemsim.errors import CemsimError
 from cemsim.jsonable import jsonable
 
-__all__ = ["ControllerEvaluation", "REPORT", "close_loop_matrices", "evaluate_controller", "evaluation_plant",
-           "gain_limit", "loop_responses"]
+__all__ = ["ControllerEvaluation", "REPORT", "close_loop_matrices", "closed_loop_rms", "evaluate_controller",
+           "evaluation_plant", "gain_limit", "loop_responses"]
 
 IN = 0.0254
 ARCSEC = math.pi / 180.0 / 3600.0
@@ -446,6 +446,58 @@ def loop_responses(plant, controller, f_hz, at_hac=False):
     return glac, -_frequency_response(*(np.asarray(x, float) for x in (Kh.A, Kh.B, Kh.C, Kh.D)), f_hz)
 
 
+def _loop_plant(plant, meas, thr):
+    """``plant``'s matrices from the thrusters ``thr`` to [``meas`` (report units: in/s^2, in/s), the six LOS (rad)]
+    and its state names: the plant of :func:`close_loop_matrices`."""
+    scale = np.array([1.0 / IN] * len(meas) + [1.0] * len(LOS_OUTPUTS))
+    A, B, C, D, states = plant.matrices(thr, list(meas) + list(LOS_OUTPUTS))
+    return (A, B, C * scale[:, None], D * scale[:, None]), states
+
+
+def _loop_rms(system, intensity, n_volts):
+    """RMS LOS (arc-sec, the first six outputs of ``system`` = (A, B, C, D)) and RMS commands (V, the next
+    ``n_volts``) for the 1-10 Hz disturbance of intensity ``intensity`` on every input (Lyapunov equation)."""
+    import control
+
+    from cemsim.analysis import band_limited_noise_filter, covariance_rms
+
+    cov = covariance_rms(control.ss(*system), intensity, shaping_filter=band_limited_noise_filter(1.0, 10.0, order=4))
+    rms = {k: float(cov.rms[i]) / ARCSEC for i, k in enumerate(KEYS)}
+    return rms, [float(v) for v in cov.rms[len(KEYS):len(KEYS) + n_volts]]
+
+
+def _unbounded(n_volts):
+    return {k: math.inf for k in KEYS}, [math.inf] * n_volts
+
+
+def closed_loop_rms(controller, plant, intensity, open_loop):
+    """RMS LOS and thruster commands of ``controller`` closed on ``plant`` for the 1-10 Hz thruster disturbance:
+    the RMS part of :func:`evaluate_controller` alone (no margins, roll-off, pfreq or CPOT).
+
+    Parameters
+    ----------
+    controller : cemsim.control.Controller
+    plant : cemsim.plant.ModalPlant
+        E.g. :func:`evaluation_plant`.
+    intensity : float
+        Disturbance intensity W at the 1-10 Hz filter input (V^2 s).
+    open_loop : dict
+        Open-loop RMS LOS (arc-sec) per output key, the reductions' reference.
+
+    Returns
+    -------
+    dict
+        ``{"stable", "rms_arcsec", "rms_volts", "reduction"}``; an unstable loop has infinite RMS values.
+    """
+    K = controller.statespace
+    meas, thr = list(K.input_labels), list(K.output_labels)
+    Pm, _ = _loop_plant(plant, meas, thr)
+    loop = close_loop_matrices(Pm, tuple(np.asarray(x, float) for x in (K.A, K.B, K.C, K.D)), len(meas))
+    stable = bool(_abscissa(loop[0], False) < 0)
+    rms, volts = _loop_rms(loop, intensity, len(thr)) if stable else _unbounded(len(thr))
+    return {"stable": stable, "rms_arcsec": rms, "rms_volts": volts, "reduction": _reductions(rms, open_loop)}
+
+
 def evaluation_plant(modes, kind="undamped", layout=None):
     """The full evaluation plant of a controller: every mode of ``modes`` (the undamped CEM), Table 2.1's
     identified values, actuator/sensor dynamics and delay; ``kind="damped"``: the banded MSE modes of
@@ -551,13 +603,7 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
               pfreq_factors, damping_modes, n_freq, cpot_max, cpot_step):
     import time
 
-    from cemsim.analysis import (
-        band_limited_noise_filter,
-        covariance_rms,
-        modal_frequency_stability,
-        plant_margins,
-        rolloff_margins,
-    )
+    from cemsim.analysis import modal_frequency_stability, plant_margins, rolloff_margins
     from cemsim.plant.blocks import zoh_discretize
 
     timing = {}
@@ -590,16 +636,13 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     thr = list(K.output_labels)
     if not all(m.startswith(("accel_", "vel_")) for m in meas):
         raise CemsimError(f"controller {controller.name}: inputs must be accel_* or vel_* signals, got {meas}")
-    outs = meas + list(LOS_OUTPUTS)
-    scale = np.array([1.0 / IN] * len(meas) + [1.0] * len(LOS_OUTPUTS))  # y in report units, LOS in rad
     Kmat = tuple(np.asarray(x, float) for x in (K.A, K.B, K.C, K.D))
     Kd = controller.discrete
     Kdmat = tuple(np.asarray(x, float) for x in (Kd.A, Kd.B, Kd.C, Kd.D))
     nm = len(meas)
 
     def plant_mats(p):
-        A, B, C, D, states = p.matrices(thr, outs)
-        return (A, B, C * scale[:, None], D * scale[:, None]), states
+        return _loop_plant(p, meas, thr)
 
     Pm, states = plant_mats(plant)
     n_plant = Pm[0].shape[0]
@@ -679,26 +722,10 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
 
     # RMS by the Lyapunov equation
     t = time.perf_counter()
-    if stable:
-        import control
-
-        sys = control.ss(Acl, Bcl, Ccl, Dcl)
-        noise = band_limited_noise_filter(1.0, 10.0, order=4)
-        cov = covariance_rms(sys, intensity, shaping_filter=noise)
-        rms = {k: float(cov.rms[i]) / ARCSEC for i, k in enumerate(KEYS)}
-        volts = [float(v) for v in cov.rms[len(KEYS):]]
-    else:
-        rms = {k: math.inf for k in KEYS}
-        volts = [math.inf] * len(thr)
+    rms, volts = _loop_rms((Acl, Bcl, Ccl, Dcl), intensity, len(thr)) if stable else _unbounded(len(thr))
     if open_loop is None:
-        import control
-
-        from cemsim.analysis import band_limited_noise_filter as blnf
-
         Aol, Bol, Col, Dol = Pm
-        sys = control.ss(Aol, Bol, Col[nm:], Dol[nm:])
-        cov = covariance_rms(sys, intensity, shaping_filter=blnf(1.0, 10.0, order=4))
-        open_loop = {k: float(cov.rms[i]) / ARCSEC for i, k in enumerate(KEYS)}
+        open_loop = _loop_rms((Aol, Bol, Col[nm:], Dol[nm:]), intensity, 0)[0]
     reduction = _reductions(rms, open_loop)
     timing["rms"] = time.perf_counter() - t
 
