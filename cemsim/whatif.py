@@ -178,28 +178,15 @@ def sweep(structure, cases, *, modes=None, intensity=None, client=None, progress
     """
     from cemsim.modal import solve_modes
     from cemsim.openloop import KEYS, open_loop_rms
+    from cemsim.parallel import evaluate_cases
 
     if not cases:
         raise CemsimError("a what-if study needs at least one case")
     modes = solve_modes(structure) if modes is None else modes
     ol = open_loop_rms(structure, modes=modes, intensity=intensity)
     intensity = ol["disturbance_intensity"]
-    if client is None:
-        from tqdm import tqdm
-
-        results = [run_case(structure, modes, c, intensity)
-                   for c in tqdm(cases, desc="what-if", unit="case", disable=not progress, leave=False)]
-        backend = "serial"
-    else:
-        s_f, m_f = client.scatter([structure, modes], broadcast=True)
-        futures = client.map(run_case, [s_f] * len(cases), [m_f] * len(cases), cases, [intensity] * len(cases),
-                             pure=False)
-        if progress:
-            from distributed import progress as dask_progress
-
-            dask_progress(futures)
-        results = client.gather(futures)
-        backend = str(client.scheduler.address)
+    results, backend = evaluate_cases(run_case, cases, shared=(structure, modes), extra=(intensity,), client=client,
+                                      progress=progress, desc="what-if")
     base = ol["rms_arcsec"]
     for r in results:
         red = {k: 1.0 - r["rms_arcsec"][k] / base[k] for k in KEYS}

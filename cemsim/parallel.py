@@ -1,0 +1,47 @@
+"""Evaluate independent cases serially (with a tqdm bar) or on a dask.distributed cluster: the one loop of the
+studies that scale out (:mod:`cemsim.whatif`, :mod:`cemsim.sensitivity`)."""
+
+from __future__ import annotations
+
+__all__ = ["evaluate_cases"]
+
+
+def evaluate_cases(func, cases, *, shared=(), extra=(), client=None, progress=True, desc="cases", unit="case"):
+    """``[func(*shared, case, *extra) for case in cases]`` and the backend that ran it.
+
+    Parameters
+    ----------
+    func : callable
+        Module-level (picklable) function.
+    cases : sequence
+        One evaluation each.
+    shared : tuple
+        Large arguments before the case (e.g. the structure and its modes): scattered to every worker once.
+    extra : tuple
+        Small arguments after the case, sent with every task.
+    client : dask.distributed.Client, optional
+        Evaluate on this cluster; serially without.
+    progress : bool
+        A tqdm bar (serial) or dask's progress (cluster).
+    desc, unit : str
+        The progress bar's label and unit.
+
+    Returns
+    -------
+    (list, str)
+        The results in the order of ``cases`` and ``"serial"`` or the scheduler's address.
+    """
+    cases = list(cases)
+    if client is None:
+        from tqdm import tqdm
+
+        return [func(*shared, c, *extra) for c in tqdm(cases, desc=desc, unit=unit, disable=not progress,
+                                                       leave=False)], "serial"
+    n = len(cases)
+    scattered = client.scatter(list(shared), broadcast=True) if shared else []
+    futures = client.map(func, *[[s] * n for s in scattered], cases, *[[e] * n for e in extra], pure=False)
+    if progress:
+        from distributed import progress as dask_progress
+
+        dask_progress(futures)
+    return client.gather(futures), str(client.scheduler.address)
