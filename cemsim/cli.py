@@ -8,6 +8,7 @@ key or item, and exit status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -50,6 +51,44 @@ def _nonnegative_float(text):
 def _add_model(p):
     p.add_argument("--model", default=None, metavar="PATH_OR_NAME",
                    help="model file, or the name of a model in models/ (default: cem_phase2)")
+
+
+def _add_workers(p):
+    p.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="evaluate on a local dask.distributed cluster of N worker processes (default 0: serial)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="evaluate on a running dask.distributed scheduler (e.g. tcp://host:8786)")
+
+
+def _check_workers(args):
+    if args.workers < 0:
+        raise CemsimError(f"--workers must be >= 0, got {args.workers}")
+    if args.workers and args.scheduler:
+        raise CemsimError("give --workers (a local cluster) or --scheduler (a running one), not both")
+
+
+@contextlib.contextmanager
+def _dask_client(args):
+    """The dask.distributed client of ``--workers`` / ``--scheduler`` (None: serial), closed on exit."""
+    client = cluster = None
+    try:
+        if args.workers or args.scheduler:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise CemsimError("--workers/--scheduler need dask.distributed: pip install 'cemsim[scale]'") from None
+            if args.scheduler:
+                client = Client(args.scheduler, timeout=10)
+            else:
+                cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+                client = Client(cluster)
+        yield client
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _build_parser():
@@ -173,10 +212,22 @@ def _build_parser():
     _add_model(p)
     p.add_argument("--layout", default="phase2_60", metavar="NAME_OR_PATH", help="damper layout (default phase2_60)")
     p.add_argument("--values", default=None, metavar="V,...", help="temperatures (deg F) or loss-factor scales")
-    p.add_argument("--workers", type=int, default=0, metavar="N",
-                   help="evaluate on a local dask.distributed cluster of N worker processes (default 0: serial)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="evaluate on a running dask.distributed scheduler (e.g. tcp://host:8786)")
+    _add_workers(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("sensitivity", help="how the report comparisons move with each tuned model parameter: "
+                                           "Table 2.1 frequencies, Table 3.1 LOS ratios, and an H2 controller "
+                                           "re-synthesized on every model (its RMS LOS reductions)")
+    _add_model(p)
+    p.add_argument("--parameters", default=None, metavar="NAME,...",
+                   help="parameters of the model file (default: every one declared with bounds, i.e. tuned)")
+    p.add_argument("--step", type=float, default=0.1, metavar="S",
+                   help="relative step: each parameter at (1-S) and (1+S) times its value, clipped to its bounds "
+                        "(default 0.1)")
+    p.add_argument("--controller", default="h2-a1.4", metavar="NAME_OR_PATH",
+                   help="H2 specification re-synthesized on every model (default h2-a1.4, printed weights)")
+    p.add_argument("--plot", default=None, metavar="FILE", help="write a tornado chart of the y reduction")
+    _add_workers(p)
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("view", help="3D views: animated mode shapes (offline HTML page, meshcat) or the model "
@@ -754,10 +805,7 @@ def _whatif(args):
     from cemsim.modal import solve_modes
     from cemsim.structure import build_structure
 
-    if args.workers < 0:
-        raise CemsimError(f"--workers must be >= 0, got {args.workers}")
-    if args.workers and args.scheduler:
-        raise CemsimError("give --workers (a local cluster) or --scheduler (a running one), not both")
+    _check_workers(args)
     if args.values is not None and args.study == "groups":
         raise CemsimError("--values sets the temperatures or loss scales; the groups study has none")
     layout = load_layout(args.layout)  # a bad layout fails before the model is built
@@ -771,31 +819,49 @@ def _whatif(args):
         cases = whatif.group_cases(layout)
     structure = build_structure(args.model)
     modes = solve_modes(structure)
-    client = cluster = None
-    try:
-        if args.workers or args.scheduler:
-            try:
-                from distributed import Client, LocalCluster
-            except ImportError:
-                raise CemsimError("--workers/--scheduler need dask.distributed: pip install 'cemsim[scale]'") from None
-            if args.scheduler:
-                client = Client(args.scheduler, timeout=10)
-            else:
-                cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
-                client = Client(cluster)
+    with _dask_client(args) as client:
         result = whatif.sweep(structure, cases, modes=modes, client=client, progress=not args.json)
-    finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
         return 0
     print(f"What-if study '{args.study}' on layout {layout.name} ({len(cases)} cases, {result.backend}); "
           f"open-loop reductions from the undamped plant (Table 2.1 ID), 1-10 Hz thruster disturbance")
     print(result.table())
+    return 0
+
+
+def _sensitivity(args):
+    from cemsim.sensitivity import parameter_sensitivity
+
+    _check_workers(args)
+    if args.plot:
+        from cemsim.viz.plots import check_image_path
+
+        check_image_path(args.plot)
+        _check_writable(args.plot)
+    names = None
+    if args.parameters is not None:
+        names = [n.strip() for n in args.parameters.split(",") if n.strip()]
+        if not names:
+            raise CemsimError(f"--parameters takes parameter names separated by commas, not {args.parameters!r}")
+    with _dask_client(args) as client:
+        result = parameter_sensitivity(args.model, names, step=args.step, controller=args.controller, client=client,
+                                       progress=not args.json)
+    if args.plot:
+        result.plot(args.plot, requirement=0.6)
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+        return 0
+    lo, hi = result.reduction_range("y")
+    n = len(result.parameters)
+    print(f"Parameter sensitivity of {result.model} ({n} parameter{'s' if n > 1 else ''}, step "
+          f"{100 * result.step:g} %, {2 * len(result.parameters) + 1} models, {result.backend}); {result.controller} "
+          "re-synthesized on every model and closed on its evaluation plant (Table 2.1 ID)")
+    print(result.table())
+    print(f"average y reduction over all models: {100 * lo:.1f} .. {100 * hi:.1f} %"
+          + (" (issue acceptance for A1.4: >= 60 %)" if result.controller == "h2-a1.4" else ""))
+    if args.plot:
+        print(f"wrote {args.plot}")
     return 0
 
 
@@ -876,7 +942,8 @@ def _record(args):
 _COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate, "whatif": _whatif,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
-             "dampers": _dampers, "plot": _plot, "view": _view, "record": _record}
+             "dampers": _dampers, "plot": _plot, "view": _view, "record": _record,
+             "sensitivity": _sensitivity}
 
 
 def main(argv=None):

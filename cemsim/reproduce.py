@@ -37,7 +37,7 @@ TABLE_4_7 = {
 
 
 def _fmt(x, spec=".4g"):
-    return "-" if x is None else format(x, spec)
+    return "-" if x is None or x != x else format(x, spec)
 
 
 class _Steps:
@@ -492,6 +492,50 @@ def _whatif_section(structure, modes, intensity):
     return lines, result.as_dict()
 
 
+def _times100(x):
+    return None if x is None else 100 * x
+
+
+def _sensitivity_section(definition, out):
+    from cemsim.sensitivity import FREQ_MODES, parameter_sensitivity
+
+    result = parameter_sensitivity(definition, progress=False)
+    lo, hi = result.reduction_range("y")
+    b = result.base["controller"]
+    lines = ["", "## 12. Parameter sensitivity (beyond the report)", "",
+             f"Each of the {len(result.parameters)} tuned parameters of the model moved alone to "
+             f"{1 - result.step:g} and {1 + result.step:g} times its value (clipped to its bounds), the model rebuilt, "
+             "its Table 2.1 modes matched, the disturbance recalibrated (OSS #1 x = 167.3 arc-sec) and H2/LQG A1.4 "
+             "(printed weights) re-synthesized on it and closed on its evaluation plant, as the report designed on its "
+             "own model (`cemsim sensitivity`). d ln f / d ln p is the central difference; for a stiffness factor it "
+             "is half the mode's strain-energy share in the members it scales.", "",
+             "| parameter | value | low .. high | A1.4 x red. % low / high | A1.4 y red. % low / high | "
+             + " | ".join(f"d ln f{m} / d ln p" for m in FREQ_MODES) + " |",
+             "|---|---|---|---|---|" + "---|" * len(FREQ_MODES),
+             f"| (base) | | | {_fmt(_times100(b.get('reduction_x')), '.1f')} | "
+             f"{_fmt(_times100(b.get('reduction_y')), '.1f')} |" + " |" * len(FREQ_MODES)]
+    for p in result.parameters:
+        c_lo, c_hi = p["at_low"]["controller"], p["at_high"]["controller"]
+        red = [f"{_fmt(_times100(c_lo.get(k)), '.1f')} / {_fmt(_times100(c_hi.get(k)), '.1f')}"
+               for k in ("reduction_x", "reduction_y")]
+        d = p["sensitivity"]["d_ln_f"]
+        lines.append(f"| {p['name']} | {p['value']:.4g} | {p['low']:.4g} .. {p['high']:.4g} | {red[0]} | {red[1]} | "
+                     + " | ".join(f"{d[str(m)]:+.3f}" if str(m) in d else "-" for m in FREQ_MODES) + " |")
+    if "reduction_y" in b and math.isfinite(lo):
+        lines += ["", f"Over all {2 * len(result.parameters) + 1} models the A1.4 average y reduction lies in "
+                  f"{100 * lo:.1f} .. {100 * hi:.1f} % (the issue's acceptance: >= 60 %): no single tuned parameter, "
+                  f"within {100 * result.step:g} %, moves it by more than "
+                  f"{100 * max(hi - b['reduction_y'], b['reduction_y'] - lo):.1f} points."]
+    else:
+        lines += ["", f"A1.4 could not be evaluated on the base model: {b.get('error', 'unstable loop')}."]
+    try:
+        picture = result.plot(out / "sensitivity.png", requirement=0.6).name
+        lines += ["", f"![sensitivity]({picture})"]
+    except Exception as exc:  # a picture must not stop the report
+        lines += ["", f"(sensitivity chart not drawn: {exc})"]
+    return lines, result.as_dict()
+
+
 def reproduce(out="reproduction", progress=True, model=None):
     """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
 
@@ -507,7 +551,7 @@ def reproduce(out="reproduction", progress=True, model=None):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    steps = _Steps(12, progress)
+    steps = _Steps(13, progress)
     definition = load_model(model)
     steps.step("structure")
     structure = build_structure(definition)
@@ -547,6 +591,9 @@ def reproduce(out="reproduction", progress=True, model=None):
     steps.step("what-if")
     whatif_lines, whatif = _whatif_section(structure, modes, openloop["disturbance_intensity"])
     lines += whatif_lines
+    steps.step("parameter sensitivity")
+    sensitivity_lines, sensitivity = _sensitivity_section(definition, out)
+    lines += sensitivity_lines
     steps.step("pictures")
     picture = None
     try:
@@ -585,7 +632,8 @@ def reproduce(out="reproduction", progress=True, model=None):
         "total_mass_lb": structure.total_mass() / LB, "modes": modes.table(),
         "table_2_1": [m.as_dict() for m in matches], "table_4_7": energy, "damping": damping, "crosscheck": check,
         "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "tuned_weights": tuned,
-        "time_domain": time_domain, "whatif_groups": whatif, "seconds": elapsed,
+        "time_domain": time_domain, "whatif_groups": whatif, "parameter_sensitivity": sensitivity,
+        "seconds": elapsed,
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")

@@ -47,6 +47,15 @@ def test_reproduce_writes_report_results_and_picture(reproduction):
     groups = results["whatif_groups"]["cases"]
     assert groups[0]["dampers"] == 60 and all(g["dampers"] < 60 for g in groups[1:])
     assert "## 11. Damper what-if" in report
+    # the sensitivity to every tuned parameter; its base point is the A1.4 evaluation of section 8
+    from cemsim.sensitivity import tuned_parameters
+    from cemsim.structure import load_model
+
+    sens = results["parameter_sensitivity"]
+    assert [p["name"] for p in sens["parameters"]] == tuned_parameters(load_model(None))
+    a14 = results["controllers"]["h2-a1.4"]["reduction"]
+    assert sens["base"]["controller"]["reduction_y"] == pytest.approx(a14["average_y"], rel=1e-6)
+    assert "## 12. Parameter sensitivity" in report and (reproduction / "sensitivity.png").stat().st_size > 20_000
     assert (reproduction / "modes.html").stat().st_size > 100_000 and "(modes.html)" in report
 
 
