@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from cemsim.errors import CemsimError
+
 __all__ = ["LOS_OUTPUTS", "TABLE_3_1", "TABLE_4_17", "open_loop_rms"]
 
 ARCSEC = np.pi / 180.0 / 3600.0
@@ -71,8 +73,11 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
     from cemsim.modal import solve_modes
     from cemsim.plant import damped_plant, plant_from_modes
 
-    plant = plant_from_modes(solve_modes(structure) if modes is None else modes, identified=identified)
     calibrated = intensity is None
+    if not calibrated and not (isinstance(intensity, (int, float)) and np.isfinite(intensity) and intensity >= 0):
+        raise CemsimError(f"open_loop_rms: the disturbance intensity must be a finite number >= 0 (V^2 s), "
+                          f"got {intensity!r}")
+    plant = plant_from_modes(solve_modes(structure) if modes is None else modes, identified=identified)
     unit = _los_rms(plant, 1.0, filter_order)  # the RMS goes as the square root of the intensity
     if calibrated:
         key, target = CALIBRATION_TARGET

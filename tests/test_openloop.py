@@ -3,6 +3,7 @@
 import pytest
 
 from cemsim.cli import main
+from cemsim.errors import CemsimError
 from cemsim.openloop import KEYS, TABLE_3_1, open_loop_rms
 from cemsim.structure import build_structure
 
@@ -13,12 +14,28 @@ def result():
 
 
 def test_calibration_and_linearity(result):
+    from cemsim.modal import solve_modes
+    from cemsim.openloop import _los_rms
+    from cemsim.plant import plant_from_modes
+
     assert result["rms_arcsec"]["oss1x"] == pytest.approx(167.3, rel=1e-9)
-    # RMS scales with the square root of the intensity (a linear system): a second, given intensity
-    again = open_loop_rms(build_structure(), intensity=4 * result["disturbance_intensity"])
+    # RMS goes as the square root of the intensity (a linear system): open_loop_rms scales one unit-intensity
+    # solve; a Lyapunov solve at 4 W gives twice the RMS (the damped plant is solved at the given W itself)
+    structure = build_structure()
+    w4 = 4 * result["disturbance_intensity"]
+    direct = _los_rms(plant_from_modes(solve_modes(structure), identified=True), w4, 4)
+    again = open_loop_rms(structure, damped="phase2_60", intensity=w4)
     for k in KEYS:
         # (the Lyapunov solution of the lightly damped plant carries round-off of ~1e-7)
-        assert again["rms_arcsec"][k] == pytest.approx(2 * result["rms_arcsec"][k], rel=1e-5)
+        assert direct[k] == pytest.approx(2 * result["rms_arcsec"][k], rel=1e-5)
+        assert again["rms_arcsec"][k] == pytest.approx(direct[k], rel=1e-5)
+        assert again["damped"]["rms_arcsec"][k] == pytest.approx(2 * result["damped"]["rms_arcsec"][k], rel=1e-5)
+
+
+@pytest.mark.parametrize("intensity", [-1.0, float("nan"), float("inf")])
+def test_bad_intensity_is_named(intensity):
+    with pytest.raises(CemsimError, match="disturbance intensity must be a finite number >= 0"):
+        open_loop_rms(None, intensity=intensity)
 
 
 @pytest.mark.parametrize("key", ["oss1y", "oss2x", "oss2y", "oss4x", "oss4y"])
