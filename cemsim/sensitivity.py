@@ -75,10 +75,11 @@ def evaluate_point(definition, controller="h2-a1.4"):
 def _side_values(definition, name, step):
     """The low and high values of parameter ``name`` (1 -+ step times its value, clipped to its bounds)."""
     raw = definition.extras["raw"]["parameters"][name]
-    value = float(raw["value"])
-    if not (math.isfinite(value) and value > 0):
+    value = raw.get("value") if isinstance(raw, dict) else raw
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise CemsimError(f"model {definition.name!r}: parameter {name!r} = {value!r}; a relative sensitivity "
                           "needs a positive value")
+    value = float(value)
     lo, hi = value * (1.0 - step), value * (1.0 + step)
     if "bounds" in raw:
         b_lo, b_hi = (float(b) for b in raw["bounds"])
