@@ -289,6 +289,26 @@ def _design_section(structure, modes, progress=None):
             ref = ((r.report or {}).get("closed_loop_damping_pct") or {}).get(str(m))
             cells.append(f"{num(ours)}" + (f" ({ref})" if ref is not None else ""))
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    a14 = results["h2-a1.4"]
+    cl = a14.los_mode_shares.get("closed_loop") or {}
+    if cl:
+        lines += ["", "What A1.4 leaves at the y LOS: the closed-loop variance by report mode (share x mean square; "
+                  "`cemsim design` prints the shares of every controller). A1.4 damps modes 7-9 and leaves 10 and 20 "
+                  "at their open-loop damping (Table 3.7), so what those two carry at a gimbal stays:", "",
+                  "| output | open loop | closed loop (report pred.) | from mode 8 | from modes 10 + 20 | other |",
+                  "|---|---|---|---|---|---|"]
+        pred = (a14.report or {}).get("predicted_closed_loop") or {}
+        for k in [k for k in KEYS if k.endswith("y")]:
+            ms = a14.rms_arcsec[k] ** 2
+
+            def part(modes_, k=k, ms=ms):
+                return math.sqrt(max(0.0, sum(cl[k].get(m, 0.0) for m in modes_) * ms))
+
+            rest = [m for m in cl[k] if m not in ("8", "10", "20")]
+            lines.append(f"| {k} | {a14.open_loop_arcsec[k]:.1f} | {a14.rms_arcsec[k]:.1f} "
+                         f"({num(pred.get(k), '{:.2f}')}) | {part(['8']):.1f} | {part(['10', '20']):.1f} | "
+                         f"{part(rest):.1f} |")
+        lines += ["", "(arc-sec; the parts are square roots of variance shares, so they add in quadrature.)"]
     lines += ["", "Each controller's full requirements report (`cemsim design NAME`):", ""]
     for name, _table in CONTROLLERS:
         lines += ["```", results[name].summary(), "```", ""]

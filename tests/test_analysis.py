@@ -469,6 +469,28 @@ def test_covariance_rms_agrees_with_a_long_simulation():
     assert predicted.rms_of("los_y") == predicted.rms[1]
 
 
+def test_variance_contributions_of_separated_modes_closed_form():
+    """Two lightly damped, well-separated modes under white noise: var(xi_k) = W b_k^2 / (4 zeta_k w_k^3), the
+    cross term is of order zeta, so each mode's share of y = xi_1 + xi_2 is its own variance over the sum. The
+    shares partition the output variance, also behind a shaping filter (whose states come first)."""
+    omega, zeta, b = TWO_PI * np.array([1.0, 5.0]), np.array([0.01, 0.02]), np.array([1.0, 3.0])
+    plant = modal_plant(omega, zeta, b[:, None], C_disp=[[1.0, 1.0]])
+    groups = {"1": [0, 1], "2": [2, 3]}
+    r = covariance_rms(plant, 2.0)
+    own = 2.0 * b**2 / (4 * zeta * omega**3)
+    c = r.contributions(groups)
+    assert c["1"][0] + c["2"][0] == pytest.approx(1.0, abs=1e-12)
+    assert c["1"][0] == pytest.approx(own[0] / own.sum(), abs=2e-4)
+    assert c["2"][0] == pytest.approx(own[1] / own.sum(), abs=2e-4)
+    # behind a band-pass filter the partition of the plant's states still carries all of the variance
+    f = covariance_rms(plant, 2.0, shaping_filter=band_limited_noise_filter(0.5, 10.0, order=2))
+    assert f.filter_states == 4
+    cf = f.contributions(groups)
+    assert cf["1"][0] + cf["2"][0] == pytest.approx(1.0, abs=1e-9)
+    with pytest.raises(AnalysisError, match="continuous systems"):
+        covariance_rms(control.c2d(plant, 0.01), 1.0).contributions(groups)
+
+
 def test_covariance_checks():
     with pytest.raises(UnstableSystemError):
         covariance_rms(control.ss(0.1, 1.0, 1.0, 0.0), 1.0)

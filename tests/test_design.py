@@ -111,6 +111,24 @@ def test_a14_first_three_elastic_modes_above_5_percent(a14):
     assert all(a14.closed_loop_damping_pct[m] > 5.0 for m in ("7", "8", "9"))
 
 
+def test_a14_keeps_the_variance_of_the_modes_it_leaves_undamped(a14):
+    """Table 3.7: A1.4 damps report modes 7-9 to 5-15 % and leaves 10 and 20 at their open-loop 0.2-0.5 %. The
+    LOS variance each mode carries (its share of the variance times the mean square) says the same: 7-9 lose more
+    than 90 % of theirs, 10 and 20 keep theirs; the shares partition each output's variance."""
+    ol, cl = a14.los_mode_shares["open_loop"], a14.los_mode_shares["closed_loop"]
+
+    def variance(shares, rms, k, mode):
+        return shares[k][mode] * rms[k] ** 2
+
+    for k in cl:
+        assert sum(cl[k].values()) == pytest.approx(1.0, abs=1e-9) and sum(ol[k].values()) == pytest.approx(1.0)
+    for k, mode in (("oss1x", "7"), ("oss4x", "7"), ("oss4x", "9"), ("oss1y", "8"), ("oss4y", "8")):
+        assert variance(cl, a14.rms_arcsec, k, mode) < 0.1 * variance(ol, a14.open_loop_arcsec, k, mode), (k, mode)
+    for k, mode in (("oss1y", "10"), ("oss1y", "20"), ("oss4y", "10")):
+        assert variance(cl, a14.rms_arcsec, k, mode) == pytest.approx(variance(ol, a14.open_loop_arcsec, k, mode),
+                                                                      rel=0.15), (k, mode)
+
+
 @pytest.mark.xfail(strict=True, reason="yaw first bending/torsion (report mode 9) closed-loop damping 10.8 % vs "
                                        "Table 3.7's 7.6 % (modes 7, 8: 14.6 / 5.2 % vs 14.8 / 5.0 %)")
 def test_a14_closed_loop_damping_within_2_points_of_table_3_7(a14):

@@ -160,6 +160,8 @@ class CovarianceResult:
         Sampling time, s (None: continuous).
     system : control.StateSpace
         The system actually analysed (plant in series with the shaping filter, if one was given).
+    filter_states : int
+        Number of shaping-filter states, which come first in ``system`` (0 without a filter).
     """
 
     rms: np.ndarray
@@ -168,6 +170,39 @@ class CovarianceResult:
     output_labels: tuple
     dt: float | None
     system: object
+    filter_states: int = 0
+
+    def contributions(self, groups):
+        """Share of each output's variance carried by groups of the analysed system's states.
+
+        With y_i = c_i x, var(y_i) = c_i X c_i^T = sum_g c_i[g] X[g, :] c_i^T: the contribution of a group g
+        of states is c_i[g] X[g, :] c_i^T / var(y_i). Over a partition of the states the shares sum to one;
+        a share can be negative when the group's response is out of phase with the rest (cross terms).
+        For a modal plant, group the displacement and velocity states of each mode: the share of a
+        well-separated lightly damped mode is close to the variance it gives alone.
+
+        Parameters
+        ----------
+        groups : dict
+            name -> state indices of the system given to :func:`covariance_rms` (before the shaping filter,
+            whose states come first in the analysed series system).
+
+        Returns
+        -------
+        dict
+            name -> array (n_outputs,) of variance shares (continuous systems; D = 0).
+        """
+        if self.dt is not None:
+            raise AnalysisError("variance contributions are defined here for continuous systems (no D W D^T term)")
+        C = np.asarray(self.system.C, dtype=float)
+        X = self.state_covariance
+        total = np.einsum("ij,jk,ik->i", C, X, C)
+        total = np.where(total > 0, total, 1.0)
+        out = {}
+        for name, idx in groups.items():
+            idx = self.filter_states + np.asarray(idx, dtype=int)
+            out[name] = np.einsum("ij,jk,ik->i", C[:, idx], X[idx, :], C) / total
+        return out
 
     def rms_of(self, label):
         """RMS of the output named ``label``."""
@@ -211,9 +246,11 @@ def covariance_rms(sys, noise_intensity, *, shaping_filter=None):
         ):
             raise AnalysisError(f"shaping filter sampling time {flt.dt} differs from the system's {system.dt}")
         labels = tuple(system.output_labels)
-        system = control.series(flt, system)
+        n_filter = flt.nstates
+        system = control.series(flt, system)  # states [filter, system] (python-control's series)
     else:
         labels = tuple(system.output_labels)
+        n_filter = 0
     dt = (float(system.dt) if system.dt is not True else 1.0) if system.isdtime(strict=True) else None
     A, B, C, D = (np.asarray(x, dtype=float) for x in (system.A, system.B, system.C, system.D))
     W = _intensity_matrix(noise_intensity, system.ninputs)
@@ -241,4 +278,4 @@ def covariance_rms(sys, noise_intensity, *, shaping_filter=None):
         Y = C @ X @ C.T + D @ W @ D.T
     X = 0.5 * (X + X.T) * scale[:, None] * scale[None, :]  # back to the original state coordinates
     Y = 0.5 * (Y + Y.T)
-    return CovarianceResult(np.sqrt(np.clip(np.diag(Y), 0.0, None)), Y, X, labels, dt, system)
+    return CovarianceResult(np.sqrt(np.clip(np.diag(Y), 0.0, None)), Y, X, labels, dt, system, n_filter)

@@ -306,6 +306,10 @@ class ControllerEvaluation:
     elastic_abscissa : float
         Largest real part (1/s) of the closed-loop poles above the suspension ("rigid-body") modes: those
         with |s| above the geometric mean of report modes 6 and 7.
+    los_mode_shares : dict
+        ``{"open_loop": ..., "closed_loop": ...}`` (the evaluation plant's open loop and the closed loop): per
+        LOS output the share of its variance per structural mode (:func:`los_mode_shares`): which modes make
+        up the RMS LOS, and which ones the controller leaves.
     """
 
     name: str
@@ -335,6 +339,7 @@ class ControllerEvaluation:
     timing_s: dict = field(default_factory=dict)
     role: str = "control"
     elastic_abscissa: float = math.nan
+    los_mode_shares: dict = field(default_factory=dict)
 
     def as_dict(self):
         """JSON-ready dictionary (inf written as null)."""
@@ -395,6 +400,15 @@ class ControllerEvaluation:
                     f"{100 * rr['measured']['average_y']:.1f} %, predicted vs Table 3.1 "
                     f"{100 * rr['predicted']['average_x']:.1f} / {100 * rr['predicted']['average_y']:.1f} %)")
         lines.append(red)
+        cl = self.los_mode_shares.get("closed_loop") or {}
+        if cl:
+            lines.append("closed-loop LOS variance by report mode (largest three; open-loop share in brackets):")
+            ol = self.los_mode_shares.get("open_loop", {})
+            for k in KEYS:
+                top = sorted(cl[k].items(), key=lambda kv: -kv[1])[:3]
+                lines.append(f"  {k:<6} " + ", ".join(
+                    f"{'mode ' + g if g != 'other' else 'other modes'} {100 * v:4.1f} % "
+                    f"({100 * ol.get(k, {}).get(g, math.nan):.1f} %)" for g, v in top))
         lines.append("")
         lines.append(f"{'thruster':<8} {'RMS V':>8} {'meas':>8} {'pred':>8}")
         for j, v in enumerate(self.rms_volts):
@@ -463,11 +477,31 @@ def _loop_rms(system, intensity, n_volts):
 
     cov = covariance_rms(control.ss(*system), intensity, shaping_filter=band_limited_noise_filter(1.0, 10.0, order=4))
     rms = {k: float(cov.rms[i]) / ARCSEC for i, k in enumerate(KEYS)}
-    return rms, [float(v) for v in cov.rms[len(KEYS):len(KEYS) + n_volts]]
+    return rms, [float(v) for v in cov.rms[len(KEYS):len(KEYS) + n_volts]], cov
 
 
 def _unbounded(n_volts):
-    return {k: math.inf for k in KEYS}, [math.inf] * n_volts
+    return {k: math.inf for k in KEYS}, [math.inf] * n_volts, None
+
+
+def los_mode_shares(cov, plant, states, index=None):
+    """Share of each LOS output's variance per structural mode, from a covariance analysis whose system's first
+    states are ``plant``'s (named ``states``; the open or the closed loop): report mode number (str) -> share
+    for the modes Table 2.1 names, ``"other"`` for the sum of the rest (:meth:`CovarianceResult.contributions`).
+    """
+    index = _report_mode_index(plant) if index is None else index
+    report_of = {k: str(m) for m, k in index.items()}
+    pos = {s: i for i, s in enumerate(states)}
+    groups, other = {}, []
+    for k, m in enumerate(plant.mode_numbers):
+        idx = [pos[f"xi_{int(m)}"], pos[f"xidot_{int(m)}"]]
+        if k in report_of:
+            groups[report_of[k]] = idx
+        else:
+            other += idx
+    groups["other"] = other
+    shares = cov.contributions(groups)
+    return {key: {g: float(v[i]) for g, v in shares.items()} for i, key in enumerate(KEYS)}
 
 
 def closed_loop_rms(controller, plant, intensity, open_loop):
@@ -494,7 +528,7 @@ def closed_loop_rms(controller, plant, intensity, open_loop):
     Pm, _ = _loop_plant(plant, meas, thr)
     loop = close_loop_matrices(Pm, tuple(np.asarray(x, float) for x in (K.A, K.B, K.C, K.D)), len(meas))
     stable = bool(_abscissa(loop[0], False) < 0)
-    rms, volts = _loop_rms(loop, intensity, len(thr)) if stable else _unbounded(len(thr))
+    rms, volts, _ = _loop_rms(loop, intensity, len(thr)) if stable else _unbounded(len(thr))
     return {"stable": stable, "rms_arcsec": rms, "rms_volts": volts, "reduction": _reductions(rms, open_loop)}
 
 
@@ -722,11 +756,13 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
 
     # RMS by the Lyapunov equation
     t = time.perf_counter()
-    rms, volts = _loop_rms((Acl, Bcl, Ccl, Dcl), intensity, len(thr)) if stable else _unbounded(len(thr))
-    if open_loop is None:
-        Aol, Bol, Col, Dol = Pm
-        open_loop = _loop_rms((Aol, Bol, Col[nm:], Dol[nm:]), intensity, 0)[0]
+    rms, volts, cov = _loop_rms((Acl, Bcl, Ccl, Dcl), intensity, len(thr)) if stable else _unbounded(len(thr))
+    Aol, Bol, Col, Dol = Pm
+    plant_ol, _, cov_ol = _loop_rms((Aol, Bol, Col[nm:], Dol[nm:]), intensity, 0)
+    open_loop = plant_ol if open_loop is None else open_loop
     reduction = _reductions(rms, open_loop)
+    shares = {"open_loop": los_mode_shares(cov_ol, plant, states, index),
+              "closed_loop": los_mode_shares(cov, plant, states, index) if stable else {}}
     timing["rms"] = time.perf_counter() - t
 
     # closed-loop damping of the dominant modes (eigenvector matching on the modal coordinates)
@@ -782,7 +818,8 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
         closed_loop_stable=bool(stable), discrete_closed_loop_stable=bool(disc_stable), spectral_abscissa=abscissa,
         margins=margins, rolloff_db=float(rolloff_db), rolloff=rolloff, pfreq_ok=bool(pfreq_ok),
         pfreq_unstable=unstable, cpot_limit=float(cpot), cpot_limit_discrete=float(cpot_d), rms_arcsec=rms,
-        open_loop_arcsec=open_loop, rms_volts=volts, reduction=reduction, closed_loop_damping_pct=damping,
+        open_loop_arcsec=open_loop, rms_volts=volts, reduction=reduction, los_mode_shares=shares,
+        closed_loop_damping_pct=damping,
         closed_loop_frequency_hz=freq_cl, closed_loop_match_share=share, requirements=requirements,
         disturbance_intensity=float(intensity),
         settings=settings, report=ref, timing_s=timing, role=role, elastic_abscissa=float(elastic_abscissa))
