@@ -847,8 +847,9 @@ def _sensitivity(args):
     with _dask_client(args) as client:
         result = parameter_sensitivity(args.model, names, step=args.step, controller=args.controller, client=client,
                                        progress=not args.json)
+    a14 = result.controller == "h2-a1.4"
     if args.plot:
-        result.plot(args.plot, requirement=0.6)
+        result.plot(args.plot, requirement=0.6 if a14 else None)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
         return 0
@@ -859,7 +860,7 @@ def _sensitivity(args):
           "re-synthesized on every model and closed on its evaluation plant (Table 2.1 ID)")
     print(result.table())
     print(f"average y reduction over all models: {100 * lo:.1f} .. {100 * hi:.1f} %"
-          + (" (issue acceptance for A1.4: >= 60 %)" if result.controller == "h2-a1.4" else ""))
+          + (" (issue acceptance for A1.4: >= 60 %)" if a14 else ""))
     if args.plot:
         print(f"wrote {args.plot}")
     return 0
