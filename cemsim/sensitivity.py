@@ -14,8 +14,10 @@ report ran on its own model:
   (:func:`cemsim.control.evaluate.closed_loop_rms`, the RMS part of ``cemsim design``).
 
 The normalized sensitivity of a metric m is the central difference dm / d(ln p) over the two sides; for the
-frequencies it is d(ln f) / d(ln p): 0.5 times the mode's elastic strain-energy share in the members a stiffness
-parameter scales (first-order eigenvalue perturbation), -0.5 times its kinetic-energy share in a scaled mass.
+frequencies it is d(ln f) / d(ln p). To first order (eigenvalue perturbation of a mass-normalized mode) that is
+0.5 times the mode's elastic strain-energy share in the members a stiffness parameter scales, and for a mass
+-0.5 times its kinetic-energy share plus half the share of the geometric stiffness its gravity load adds
+(tests/test_sensitivity.py checks both against the re-solved modes).
 """
 
 from __future__ import annotations
