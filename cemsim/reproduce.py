@@ -545,7 +545,8 @@ def _sensitivity_section(definition, out):
         lines += ["", f"Over all {2 * len(result.parameters) + 1} models the A1.4 average y reduction lies in "
                   f"{100 * lo:.1f} .. {100 * hi:.1f} % (the issue's acceptance: >= 60 %): no single tuned parameter, "
                   f"within {100 * result.step:g} %, moves it by more than "
-                  f"{100 * max(hi - b['reduction_y'], b['reduction_y'] - lo):.1f} points."]
+                  f"{100 * max(hi - b['reduction_y'], b['reduction_y'] - lo):.1f} points. Section 7 shows what holds "
+                  "it: the y LOS that report modes 10 and 20, undamped by A1.4, carry at the gimbals."]
     else:
         lines += ["", f"A1.4 could not be evaluated on the base model: {b.get('error', 'unstable loop')}."]
     try:
