@@ -857,7 +857,7 @@ def _sensitivity(args):
     n = len(result.parameters)
     print(f"Parameter sensitivity of {result.model} ({n} parameter{'s' if n > 1 else ''}, step "
           f"{100 * result.step:g} %, {2 * len(result.parameters) + 1} models, {result.backend}); {result.controller} "
-          "re-synthesized on every model and closed on its evaluation plant (Table 2.1 ID)")
+          "re-synthesized on every model and closed on that model's evaluation plant")
     print(result.table())
     print(f"average y reduction over all models: {100 * lo:.1f} .. {100 * hi:.1f} %"
           + (" (issue acceptance for A1.4: >= 60 %)" if a14 else ""))

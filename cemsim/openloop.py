@@ -12,6 +12,8 @@ and its damped column (Table 4.17) a prediction; ``fitted_ratios`` in the result
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 from cemsim.errors import CemsimError
@@ -74,8 +76,8 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
     from cemsim.plant import damped_plant, plant_from_modes
 
     calibrated = intensity is None
-    if not calibrated and not (isinstance(intensity, (int, float)) and np.isfinite(intensity) and intensity >= 0):
-        raise CemsimError(f"open_loop_rms: the disturbance intensity must be a finite number >= 0 (V^2 s), "
+    if not calibrated and not (isinstance(intensity, numbers.Real) and np.isfinite(intensity) and intensity > 0):
+        raise CemsimError(f"open_loop_rms: the disturbance intensity must be a finite number > 0 (V^2 s), "
                           f"got {intensity!r}")
     plant = plant_from_modes(solve_modes(structure) if modes is None else modes, identified=identified)
     unit = _los_rms(plant, 1.0, filter_order)  # the RMS goes as the square root of the intensity

@@ -527,8 +527,9 @@ def _sensitivity_section(definition, out):
              f"{1 - result.step:g} and {1 + result.step:g} times its value (clipped to its bounds), the model rebuilt, "
              "its Table 2.1 modes matched, the disturbance recalibrated (OSS #1 x = 167.3 arc-sec) and H2/LQG A1.4 "
              "(printed weights) re-synthesized on it and closed on its evaluation plant, as the report designed on its "
-             "own model (`cemsim sensitivity`). d ln f / d ln p is the central difference; for a stiffness factor it "
-             "is half the mode's strain-energy share in the members it scales.", "",
+             "own model (`cemsim sensitivity`). d ln f / d ln p is the difference over the two sides (one-sided where "
+             "a bound clips a side); for a stiffness factor it is half the mode's strain-energy share in the members "
+             "it scales.", "",
              "| parameter | value | low .. high | A1.4 x red. % low / high | A1.4 y red. % low / high | "
              + " | ".join(f"d ln f{m} / d ln p" for m in FREQ_MODES) + " |",
              "|---|---|---|---|---|" + "---|" * len(FREQ_MODES),

@@ -13,17 +13,20 @@ report ran on its own model:
   model** and closed on that model's evaluation plant: its average x / y RMS LOS reduction from the open loop
   (:func:`cemsim.control.evaluate.closed_loop_rms`, the RMS part of ``cemsim design``).
 
-The normalized sensitivity of a metric m is the central difference dm / d(ln p) over the two sides; for the
-frequencies it is d(ln f) / d(ln p). To first order (eigenvalue perturbation of a mass-normalized mode) that is
-0.5 times the mode's elastic strain-energy share in the members a stiffness parameter scales, and for a mass
--0.5 times its kinetic-energy share plus half the share of the geometric stiffness its gravity load adds
-(tests/test_sensitivity.py checks both against the re-solved modes).
+The normalized sensitivity of a metric m is the difference dm / d(ln p) over the two sides (a central
+difference, one-sided where a bound clips a side); for the frequencies it is d(ln f) / d(ln p). To first order
+(eigenvalue perturbation of a mass-normalized mode) that is 0.5 times the mode's elastic strain-energy share in
+the members a stiffness parameter scales, and for a mass -0.5 times its kinetic-energy share plus half the share
+of the geometric stiffness its gravity load adds (tests/test_sensitivity.py checks both against the re-solved
+modes).
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
+from pathlib import Path
 
 from cemsim.errors import CemsimError
 
@@ -41,12 +44,16 @@ def tuned_parameters(definition):
 def evaluate_point(definition, controller="h2-a1.4"):
     """The sensitivity metrics of one model definition (a JSON-ready dict).
 
+    ``controller``: an :class:`~cemsim.control.h2.H2Spec` or its name/path, synthesized on this model's modes
+    and closed on its evaluation plant (the damped one of its layout for a damped specification, HAC/PAS).
+
     Returns ``{"freq_hz": {mode: f}, "freq_error_pct": {mode: %}, "los_ratio": {output: ratio to Table 3.1},
     "controller": {"stable", "reduction_x", "reduction_y", "reduction": {output: ...}}}``; report modes that
-    are not matched are left out, and a controller that cannot be synthesized gives ``{"error": message}``.
+    are not matched are left out, and a controller that cannot be synthesized on this model gives
+    ``{"error": message}``.
     """
     from cemsim.calibrate import calibration_targets
-    from cemsim.control import build_controller
+    from cemsim.control import design_h2, load_h2_spec
     from cemsim.control.evaluate import closed_loop_rms, evaluation_plant
     from cemsim.modal import solve_modes
     from cemsim.openloop import KEYS, TABLE_3_1, open_loop_rms
@@ -62,14 +69,16 @@ def evaluate_point(definition, controller="h2-a1.4"):
     ol = open_loop_rms(structure, modes=modes)
     ratio = {k: ol["rms_arcsec"][k] / TABLE_3_1["predicted"][k] for k in KEYS}
     out = {"freq_hz": freq, "freq_error_pct": err, "los_ratio": ratio}
+    spec = load_h2_spec(controller) if isinstance(controller, (str, Path)) else controller
     try:
-        ctrl = build_controller(controller, modes)
+        ctrl = design_h2(spec, modes)
+        plant = evaluation_plant(modes, spec.plant, spec.layout)
     except CemsimError as exc:
-        out["controller"] = {"name": controller, "error": str(exc)}
+        out["controller"] = {"name": spec.name, "error": str(exc)}
         return out
-    cl = closed_loop_rms(ctrl, evaluation_plant(modes), ol["disturbance_intensity"], ol["rms_arcsec"])
+    cl = closed_loop_rms(ctrl, plant, ol["disturbance_intensity"], ol["rms_arcsec"])
     red = cl["reduction"]
-    out["controller"] = {"name": controller, "stable": cl["stable"], "reduction_x": red["average_x"],
+    out["controller"] = {"name": spec.name, "stable": cl["stable"], "reduction_x": red["average_x"],
                          "reduction_y": red["average_y"], "reduction": red["per_output"]}
     return out
 
@@ -98,7 +107,7 @@ class SensitivityResult:
 
     ``base``: the metrics of the unperturbed model (:func:`evaluate_point`); ``parameters``: per parameter
     ``{"name", "value", "low", "high", "at_low", "at_high", "sensitivity"}`` with ``sensitivity`` the central
-    differences per unit ln p (``"d_ln_f"`` per report mode, ``"reduction_x"``, ``"reduction_y"`` and
+    differences per unit ln p over the two sides (``"d_ln_f"`` per report mode, ``"reduction_x"``, ``"reduction_y"`` and
     ``"los_ratio"`` per output); ``step``, ``controller``, ``model``, ``backend``.
     """
 
@@ -157,9 +166,9 @@ class SensitivityResult:
             lo = 100 * p["at_low"]["controller"].get(key, math.nan)
             hi = 100 * p["at_high"]["controller"].get(key, math.nan)
             ax.barh(i, lo - 100 * base, left=100 * base, color="tab:blue", height=0.6,
-                    label=f"-{100 * self.step:g} %" if i == 0 else None)
+                    label=f"low side (-{100 * self.step:g} % or its bound)" if i == 0 else None)
             ax.barh(i, hi - 100 * base, left=100 * base, color="tab:orange", height=0.6,
-                    label=f"+{100 * self.step:g} %" if i == 0 else None)
+                    label=f"high side (+{100 * self.step:g} % or its bound)" if i == 0 else None)
         ax.axvline(100 * base, color="k", lw=1)
         if requirement is not None:
             ax.axvline(100 * requirement, color="tab:red", ls="--", lw=1, label=f"acceptance {100 * requirement:g} %")
@@ -220,15 +229,16 @@ def parameter_sensitivity(model=None, parameters=None, step=0.1, controller="h2-
     -------
     SensitivityResult
     """
-    from cemsim.control import controller_kind
+    from cemsim.control import controller_kind, load_h2_spec
     from cemsim.parallel import evaluate_cases
     from cemsim.structure import ModelDefinition, load_model
 
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and 0.0 < step < 1.0):
+    if not (isinstance(step, numbers.Real) and math.isfinite(step) and 0.0 < step < 1.0):
         raise CemsimError(f"step must be a number between 0 and 1 (a relative change), got {step!r}")
     if controller_kind(controller) != "h2":
         raise CemsimError(f"{controller}: the sensitivity study re-synthesizes an H2 controller on every model; "
                           "an LVF law is not designed on the model")
+    spec = load_h2_spec(controller)  # a bad file fails here, before any model is built (and loads nowhere else)
     definition = model if isinstance(model, ModelDefinition) else load_model(model)
     declared = definition.extras["raw"].get("parameters", {})
     names = tuned_parameters(definition) if parameters is None else list(parameters)
@@ -242,8 +252,11 @@ def parameter_sensitivity(model=None, parameters=None, step=0.1, controller="h2-
     variants = [definition]
     for n, _value, lo, hi in sides:
         variants += [definition.with_parameters(**{n: lo}), definition.with_parameters(**{n: hi})]
-    points, backend = evaluate_cases(evaluate_point, variants, extra=(controller,), client=client, progress=progress,
+    points, backend = evaluate_cases(evaluate_point, variants, extra=(spec,), client=client, progress=progress,
                                      desc="sensitivity", unit="model")
+    if "error" in points[0]["controller"]:
+        raise CemsimError(f"{controller}: the controller cannot be synthesized on the unperturbed model "
+                          f"{definition.name!r}: {points[0]['controller']['error']}")
     rows = [_differences(n, value, lo, hi, points[1 + 2 * i], points[2 + 2 * i])
             for i, (n, value, lo, hi) in enumerate(sides)]
-    return SensitivityResult(definition.name, str(controller), float(step), points[0], rows, backend)
+    return SensitivityResult(definition.name, spec.name, float(step), points[0], rows, backend)

@@ -154,9 +154,9 @@ def test_a14_rolloff_requirement(a14):
 
 
 @pytest.mark.xfail(strict=True, reason="average RMS LOS reduction y = 59.5 % < 60 % (x 62.3 %); report 75 % / 60 %. "
-                                       "OSS #1 y keeps 52 %: report modes 10 and 20, undamped by A1.4 (Table 3.7), "
-                                       "leave ~40 arc-sec there against the report's 19 closed loop; 58.4-59.8 % "
-                                       "with any tuned parameter moved by 10 % (cemsim sensitivity)")
+                                       "OSS #1 y falls by only 52 %: report modes 10 and 20, undamped by A1.4 "
+                                       "(Table 3.7), leave ~40 arc-sec there against the report's 19 closed loop; "
+                                       "58.4-59.8 % with any tuned parameter moved by 10 % (cemsim sensitivity)")
 def test_a14_los_reduction_y(a14):
     assert a14.reduction["average_y"] >= 0.60
 

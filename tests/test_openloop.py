@@ -32,9 +32,9 @@ def test_calibration_and_linearity(result):
         assert again["damped"]["rms_arcsec"][k] == pytest.approx(2 * result["damped"]["rms_arcsec"][k], rel=1e-5)
 
 
-@pytest.mark.parametrize("intensity", [-1.0, float("nan"), float("inf")])
+@pytest.mark.parametrize("intensity", [-1.0, 0.0, float("nan"), float("inf"), "1"])
 def test_bad_intensity_is_named(intensity):
-    with pytest.raises(CemsimError, match="disturbance intensity must be a finite number >= 0"):
+    with pytest.raises(CemsimError, match="disturbance intensity must be a finite number > 0"):
         open_loop_rms(None, intensity=intensity)
 
 

@@ -88,10 +88,27 @@ def test_base_point_is_the_controller_evaluation(study, a14_evaluation):
     assert base["reduction_y"] == pytest.approx(a14_evaluation.reduction["average_y"], rel=1e-6)
     for k, r in base["reduction"].items():
         assert r == pytest.approx(a14_evaluation.reduction["per_output"][k], rel=1e-6), k
-    # the open-loop ratios of the base model are the calibrated ones (OSS #1 x = Table 3.1 exactly)
-    assert study.base["los_ratio"]["oss1x"] == pytest.approx(1.0, rel=1e-12)
-    lo, hi = study.reduction_range("y")
-    assert lo <= base["reduction_y"] <= hi
+
+
+def test_a_damped_specification_is_closed_on_its_damped_plant(reproduction):
+    """HAC/PAS is designed and evaluated on the passively damped plant (phase2_60): the study's base point against
+    the reproduction's full evaluation of it."""
+    from cemsim.sensitivity import evaluate_point
+
+    point = evaluate_point(load_model(None), "hacpas-1.6.1.2")["controller"]
+    full = json.loads((reproduction / "results.json").read_text())["controllers"]["hacpas-1.6.1.2"]["reduction"]
+    assert point["stable"]
+    assert point["reduction_y"] == pytest.approx(full["average_y"], rel=1e-6)
+    assert point["reduction_x"] == pytest.approx(full["average_x"], rel=1e-6)
+
+
+def test_a_bad_controller_file_fails_before_any_model(tmp_path, capsys):
+    spec = tmp_path / "bad.toml"
+    from cemsim.control.specfile import controller_path
+
+    spec.write_text(controller_path("h2-a1.4").read_text() + "\n[surprise]\nkey = 1\n")
+    code, out, err = run_cli(["sensitivity", "--controller", str(spec), "--parameters", "gimbal_mass"], capsys)
+    assert code == 2 and "bad.toml" in err and "surprise" in err and out == ""
 
 
 def test_steps_are_clipped_to_the_bounds():

@@ -179,7 +179,7 @@ class CovarianceResult:
         of states is c_i[g] X[g, :] c_i^T / var(y_i). Over a partition of the states the shares sum to one;
         a share can be negative when the group's response is out of phase with the rest (cross terms).
         For a modal plant, group the displacement and velocity states of each mode: the share of a
-        well-separated lightly damped mode is close to the variance it gives alone.
+        well-separated lightly damped mode is close to the variance it gives alone over the total.
 
         Parameters
         ----------

@@ -402,7 +402,8 @@ class ControllerEvaluation:
         lines.append(red)
         cl = self.los_mode_shares.get("closed_loop") or {}
         if cl:
-            lines.append("closed-loop LOS variance by report mode (largest three; open-loop share in brackets):")
+            lines.append("closed-loop LOS variance by report mode (largest three; in brackets the share in the "
+                         "evaluation plant's open loop):")
             ol = self.los_mode_shares.get("open_loop", {})
             for k in KEYS:
                 top = sorted(cl[k].items(), key=lambda kv: -kv[1])[:3]
