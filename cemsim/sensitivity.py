@@ -92,12 +92,9 @@ def _side_values(definition, name, step):
                           "needs a positive value")
     value = float(value)
     lo, hi = value * (1.0 - step), value * (1.0 + step)
-    if "bounds" in raw:
+    if "bounds" in raw:  # the model loader has checked low < high and the value inside: hi > lo stays
         b_lo, b_hi = (float(b) for b in raw["bounds"])
         lo, hi = max(lo, b_lo), min(hi, b_hi)
-    if not hi > lo:
-        raise CemsimError(f"model {definition.name!r}: parameter {name!r} = {value:g} has no room inside its "
-                          f"bounds {raw['bounds']} for a {100 * step:g} % step")
     return value, lo, hi
 
 

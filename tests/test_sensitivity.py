@@ -111,14 +111,27 @@ def test_a_bad_controller_file_fails_before_any_model(tmp_path, capsys):
     assert code == 2 and "bad.toml" in err and "surprise" in err and out == ""
 
 
+def _with_bounds(definition, name, bounds):
+    import copy
+
+    from cemsim.structure import model_from_dict
+
+    raw = copy.deepcopy(definition.extras["raw"])
+    raw["parameters"][name]["bounds"] = list(bounds)
+    return model_from_dict(raw, definition.source_path)
+
+
 def test_steps_are_clipped_to_the_bounds():
     definition = load_model(None)
-    raw = definition.extras["raw"]["parameters"]
-    for name in tuned_parameters(definition):
-        value, lo, hi = _side_values(definition, name, 0.1)
-        b_lo, b_hi = raw[name]["bounds"]
-        assert max(b_lo, 0.9 * value) == pytest.approx(lo) and min(b_hi, 1.1 * value) == pytest.approx(hi), name
+    value = float(definition.extras["raw"]["parameters"]["gimbal_mass"]["value"])
+    assert _side_values(definition, "gimbal_mass", 0.1) == pytest.approx((value, 0.9 * value, 1.1 * value))
+    # a bound inside the step takes its place: a one-sided difference on that side
+    tight = _with_bounds(definition, "gimbal_mass", (value, 1.05 * value))
+    assert _side_values(tight, "gimbal_mass", 0.1) == pytest.approx((value, value, 1.05 * value))
+    at_bound = _with_bounds(definition, "gimbal_mass", (0.5 * value, value))
+    assert _side_values(at_bound, "gimbal_mass", 0.1) == pytest.approx((value, 0.9 * value, value))
     assert "k_strut" not in tuned_parameters(definition)  # stated by the report (App. I), not tuned
+    assert "gimbal_mass" in tuned_parameters(definition)
 
 
 @pytest.mark.parametrize("kwargs, message", [
