@@ -7,14 +7,15 @@ counts and requirements. Acceptance points of issue 6 that our reconstruction do
 xfails carrying the measured value.
 """
 
+import json
 import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from conftest import assert_at_least_as_good, assert_further_reduction
 
 from cemsim.control import design_h2, h2_cost, load_h2_spec, lqg_synthesis
-from cemsim.control.evaluate import evaluate_controller
 from cemsim.control.lvf import load_lvf_spec, pseudo_integrator
 from cemsim.errors import ModelFileError
 from cemsim.plant import plant_from_modes
@@ -183,11 +184,21 @@ def test_damped_design_plant_uses_table_2_3(designs):
 # Evaluations on the full plant (undamped; HAC/PAS on the damped plant)
 # ------------------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def evaluations(designs, cem_structure, cem_modes, a14_evaluation):
-    out = {name: evaluate_controller(designs[name], cem_structure, modes=cem_modes)
-           for name in ("haclac-1.1", "haclac-1.2", "hacpas-1.6.1.2", "h2-v1.1")}
-    out["h2-a1.4"] = a14_evaluation
-    return out
+def evaluations(reproduction):
+    """The printed-weight evaluations of the session's reproduction run: its section 7 builds every controller
+    from its file and evaluates it with `evaluate_controller` on the same model, as `cemsim design NAME` does
+    (read as attributes from results.json)."""
+    results = json.loads((reproduction / "results.json").read_text())["controllers"]
+    return {name: SimpleNamespace(**results[name])
+            for name in ("h2-a1.4", "h2-v1.1", "haclac-1.1", "haclac-1.2", "hacpas-1.6.1.2")}
+
+
+def test_reproduction_evaluations_are_the_design_evaluations(evaluations, a14_evaluation):
+    """The JSON route the tests below read gives what `evaluate_controller` returns (A1.4, evaluated here too)."""
+    e = evaluations["h2-a1.4"]
+    assert e.rms_arcsec == pytest.approx(a14_evaluation.rms_arcsec, rel=1e-6)
+    assert e.requirements == a14_evaluation.requirements
+    assert e.cpot_limit == pytest.approx(a14_evaluation.cpot_limit, rel=1e-6)
 
 
 @pytest.mark.parametrize("name", ["haclac-1.1", "haclac-1.2", "hacpas-1.6.1.2"])
