@@ -450,7 +450,7 @@ def loop_responses(plant, controller, f_hz, at_hac=False):
     f_hz = np.asarray(f_hz, float)
     g = np.moveaxis(plant.frequency_response(f_hz, inputs=thr, outputs=meas).response / IN, -1, 0)
     if not at_hac:
-        return g, _frequency_response(*(np.asarray(x, float) for x in (K.A, K.B, K.C, K.D)), f_hz)
+        return g, _frequency_response(*_abcd(K), f_hz)
     a, b, c = (np.atleast_2d(x) for x in controller.prefilter)
     s_ = 2j * np.pi * f_hz
     F = np.array([(c @ np.linalg.solve(si * np.eye(a.shape[0]) - a, b)).item() for si in s_])
@@ -458,7 +458,12 @@ def loop_responses(plant, controller, f_hz, at_hac=False):
     kl = np.diag(controller.inner_gains)
     glac = np.linalg.solve(np.eye(gv.shape[1])[None] + gv @ kl[None], gv)
     Kh = controller.hac
-    return glac, -_frequency_response(*(np.asarray(x, float) for x in (Kh.A, Kh.B, Kh.C, Kh.D)), f_hz)
+    return glac, -_frequency_response(*_abcd(Kh), f_hz)
+
+
+def _abcd(sys):
+    """(A, B, C, D) of a state-space system as float arrays."""
+    return tuple(np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
 
 
 def _loop_plant(plant, meas, thr):
@@ -527,7 +532,7 @@ def closed_loop_rms(controller, plant, intensity, open_loop):
     K = controller.statespace
     meas, thr = list(K.input_labels), list(K.output_labels)
     Pm, _ = _loop_plant(plant, meas, thr)
-    loop = close_loop_matrices(Pm, tuple(np.asarray(x, float) for x in (K.A, K.B, K.C, K.D)), len(meas))
+    loop = close_loop_matrices(Pm, _abcd(K), len(meas))
     stable = bool(_abscissa(loop[0], False) < 0)
     rms, volts, _ = _loop_rms(loop, intensity, len(thr)) if stable else _unbounded(len(thr))
     return {"stable": stable, "rms_arcsec": rms, "rms_volts": volts, "reduction": _reductions(rms, open_loop)}
@@ -671,9 +676,9 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     thr = list(K.output_labels)
     if not all(m.startswith(("accel_", "vel_")) for m in meas):
         raise CemsimError(f"controller {controller.name}: inputs must be accel_* or vel_* signals, got {meas}")
-    Kmat = tuple(np.asarray(x, float) for x in (K.A, K.B, K.C, K.D))
+    Kmat = _abcd(K)
     Kd = controller.discrete
-    Kdmat = tuple(np.asarray(x, float) for x in (Kd.A, Kd.B, Kd.C, Kd.D))
+    Kdmat = _abcd(Kd)
     nm = len(meas)
 
     def plant_mats(p):

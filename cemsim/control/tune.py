@@ -24,12 +24,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cemsim.control.evaluate import (
-    ARCSEC,
-    IN,
     KEYS,
-    LOS_OUTPUTS,
+    _abcd,
     _abscissa,
     _grid,
+    _loop_plant,
+    _loop_rms,
+    _unbounded,
     close_loop_matrices,
     evaluate_controller,
     evaluation_plant,
@@ -77,18 +78,13 @@ def quick_requirements(controller, plant, intensity, *, bandwidth_hz=4.0, rollof
         ``stable``, ``abscissa`` (1/s), ``sigma_min_input``, ``sigma_min_output``, ``rolloff_db``, ``jp``
         (arc-sec^2, eq. 3.2), ``rms_arcsec`` (dict), ``max_volts``.
     """
-    import control
-
-    from cemsim.analysis import band_limited_noise_filter, covariance_rms, plant_margins, rolloff_margins
+    from cemsim.analysis import plant_margins, rolloff_margins
 
     K = controller.statespace
     thr, meas = list(K.output_labels), list(K.input_labels)
-    A, B, C, D, _ = plant.matrices(thr, meas + list(LOS_OUTPUTS))
-    scale = np.array([1.0 / IN] * len(meas) + [1.0] * len(LOS_OUTPUTS))
-    P = (A, B, C * scale[:, None], D * scale[:, None])
-    Km = tuple(np.asarray(x, float) for x in (K.A, K.B, K.C, K.D))
-    Acl, Bcl, Ccl, Dcl = close_loop_matrices(P, Km, len(meas))
-    abscissa = _abscissa(Acl, False)
+    P, _ = _loop_plant(plant, meas, thr)
+    loop = close_loop_matrices(P, _abcd(K), len(meas))
+    abscissa = _abscissa(loop[0], False)
     out = {"stable": bool(abscissa < 0), "abscissa": float(abscissa)}
     f_in = _grid(0.01, bandwidth_hz, n_freq, plant.freq_hz, plant.zeta)
     G, Cf = loop_responses(plant, controller, f_in)
@@ -99,17 +95,10 @@ def quick_requirements(controller, plant, intensity, *, bandwidth_hz=4.0, rollof
     G, Cf = loop_responses(plant, controller, f_ro, at_hac=controller.inner_gains is not None)
     ro = rolloff_margins(G, Cf, 2 * np.pi * f_ro)
     out["rolloff_db"] = float(min(ro.inputs.small_gain_margin_db, ro.outputs.small_gain_margin_db))
-    if out["stable"]:
-        cov = covariance_rms(control.ss(Acl, Bcl, Ccl, Dcl), intensity,
-                             shaping_filter=band_limited_noise_filter(1.0, 10.0, order=4))
-        rms = {k: float(cov.rms[i]) / ARCSEC for i, k in enumerate(KEYS)}
-        out["rms_arcsec"] = rms
-        out["jp"] = float(sum(v * v for v in rms.values()))
-        out["max_volts"] = float(np.max(cov.rms[len(KEYS):]))
-    else:
-        out["rms_arcsec"] = {k: math.inf for k in KEYS}
-        out["jp"] = math.inf
-        out["max_volts"] = math.inf
+    rms, volts, _ = _loop_rms(loop, intensity, len(thr)) if out["stable"] else _unbounded(len(thr))
+    out["rms_arcsec"] = rms
+    out["jp"] = float(sum(v * v for v in rms.values()))
+    out["max_volts"] = float(max(volts))
     return out
 
 
