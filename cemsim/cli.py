@@ -856,7 +856,7 @@ def _sensitivity(args):
     lo, hi = result.reduction_range("y")
     n = len(result.parameters)
     print(f"Parameter sensitivity of {result.model} ({n} parameter{'s' if n > 1 else ''}, step "
-          f"{100 * result.step:g} %, {2 * len(result.parameters) + 1} models, {result.backend}); {result.controller} "
+          f"{100 * result.step:g} %, {2 * n + 1} models, {result.backend}); {result.controller} "
           "re-synthesized on every model and closed on that model's evaluation plant")
     print(result.table())
     print(f"average y reduction over all models: {100 * lo:.1f} .. {100 * hi:.1f} %"

@@ -340,7 +340,7 @@ def _lvf_design_section(modes):
 def _tuned_section(structure, modes, printed):
     """Section 9: the shipped tuned weights of every H2 specification beside the report's printed weights, and
     the LVF loops against the LAC requirements of §3.4. ``printed``: section 7's evaluations."""
-    from cemsim.control import build_controller, load_h2_spec
+    from cemsim.control import design_h2, load_h2_spec
     from cemsim.control.evaluate import evaluate_controller
     from cemsim.control.lvf import load_lvf_spec, lvf_controller
 
@@ -369,7 +369,7 @@ def _tuned_section(structure, modes, printed):
 
     for name, _table in CONTROLLERS:
         spec = load_h2_spec(name)
-        r = evaluate_controller(build_controller(name, modes, tuned=True), structure, modes=modes)
+        r = evaluate_controller(design_h2(spec.tuned(), modes), structure, modes=modes)
         f = spec.tuned_factors
         row(name, "report (printed)", "1 / 1 / 1", printed[name])
         failed = row(name, "tuned", f"{f['z_los']:.3g} / {f['z_u']:.3g} / {f['w_y']:.3g}", r)
