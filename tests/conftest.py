@@ -40,8 +40,9 @@ def run_cli(argv, capsys):
 
 @pytest.fixture(scope="session")
 def reproduction(tmp_path_factory):
-    """The folder of one ``cemsim reproduce --json`` run (about 3 min), shared by the session: tests/test_reproduce.py
-    checks the report, tests/test_tuned.py reads the tuned designs' evaluations from its results.json."""
+    """The folder of one ``cemsim reproduce --json`` run (about 3.5 min), shared by the session: tests/test_reproduce.py
+    checks the report; tests/test_tuned.py, tests/test_hac.py and tests/test_sensitivity.py read evaluations from
+    its results.json."""
     from cemsim.cli import main
 
     out = tmp_path_factory.mktemp("reproduction")
