@@ -560,6 +560,8 @@ def _openloop(args):
     if result["fitted_ratios"]:
         print(f"(the model was calibrated to Table 3.1's ratios of {', '.join(result['fitted_ratios'])} to oss1x: "
               "those undamped values are fitted, not predicted; the damped ones are predictions)")
+    if result["damped"]:
+        print("(damped: the MSE added damping on Table 2.1's identified inherent damping, the undamped basis)")
     head = f"{'output':<8} {'cemsim':>8} {'T3.1 pred':>10} {'ratio':>6} {'T3.1 meas':>10}"
     if result["damped"]:
         head += f"   {'damped':>8} {'T4.17 pred':>10} {'ratio':>6} {'T4.17 meas':>10} {'reduction':>9}"

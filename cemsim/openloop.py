@@ -57,10 +57,14 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
     ----------
     structure : StructuralModel
     damped : str, optional
-        A damper layout: the damped plant is evaluated as well (banded MSE damping, measured properties).
+        A damper layout: the damped plant is evaluated as well (banded MSE damping, measured properties), on
+        the undamped plant's basis: with ``identified``, Table 2.1's identified (inherent) damping plus the MSE
+        added damping at the identified-corrected frequencies (:func:`cemsim.plant.inherent_damped_overrides`),
+        so that the reduction compares like with like.
     intensity : float, optional
-        White-noise intensity (V^2/Hz one-sided... as W of :func:`cemsim.analysis.covariance_rms`) at the
-        filter input; default: calibrated on the undamped OSS #1 x LOS = 167.3 arc-sec.
+        White-noise intensity W (V^2 s) at the filter input: E[w(t) w(t')] = W delta(t - t'), a two-sided PSD
+        of W V^2/Hz (one-sided 2 W), as :func:`cemsim.analysis.covariance_rms`; default: calibrated on the
+        undamped OSS #1 x LOS = 167.3 arc-sec.
     identified : bool
         Undamped plant with Table 2.1's identified frequencies and damping (as the report's predictions).
     modes : cemsim.modal.Modes, optional
@@ -79,7 +83,8 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
     if not calibrated and not (isinstance(intensity, numbers.Real) and np.isfinite(intensity) and intensity > 0):
         raise CemsimError(f"open_loop_rms: the disturbance intensity must be a finite number > 0 (V^2 s), "
                           f"got {intensity!r}")
-    plant = plant_from_modes(solve_modes(structure) if modes is None else modes, identified=identified)
+    modes = solve_modes(structure) if modes is None else modes
+    plant = plant_from_modes(modes, identified=identified)
     unit = _los_rms(plant, 1.0, filter_order)  # the RMS goes as the square root of the intensity
     if calibrated:
         key, target = CALIBRATION_TARGET
@@ -92,7 +97,7 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
            "ratio_to_table_3_1": {k: rms[k] / TABLE_3_1["predicted"][k] for k in KEYS}, "damped": None,
            "fitted_ratios": fitted_ratios(structure)}
     if damped:
-        dplant = damped_plant(structure, layout=damped)
+        dplant = damped_plant(structure, layout=damped, inherent=identified, undamped_modes=modes)
         drms = _los_rms(dplant, intensity, filter_order)
         out["damped"] = {"layout": damped, "rms_arcsec": drms,
                          "ratio_to_table_4_17": {k: drms[k] / TABLE_4_17["predicted_damped"][k] for k in KEYS},

@@ -191,9 +191,14 @@ def _crosscheck_section(structure):
 
 
 def _openloop_section(structure, modes):
-    from cemsim.openloop import KEYS, TABLE_3_1, TABLE_4_17, open_loop_rms
+    from cemsim.openloop import KEYS, TABLE_3_1, TABLE_4_17, _los_rms, open_loop_rms
+    from cemsim.plant import damped_plant
 
     r = open_loop_rms(structure, damped="phase2_60", modes=modes)
+    # second route: the damped model with Table 2.3's identified values (the report's model after the test)
+    t23 = _los_rms(damped_plant(structure, "phase2_60", identified=True, undamped_modes=modes),
+                   r["disturbance_intensity"], 4)
+    r["damped"]["with_table_2_3_id_rms_arcsec"] = t23
     lines = ["", "## 6. Open-loop RMS LOS, 1-10 Hz random thruster disturbances (Tables 3.1 and 4.17)", "",
              f"Lyapunov RMS of the plant (Table 2.1 identified frequencies and damping) with a 4th-order 1-10 Hz "
              f"band-pass on equal-intensity thruster commands; the intensity is calibrated once on "
@@ -201,14 +206,18 @@ def _openloop_section(structure, modes):
              + (f"The undamped {', '.join(r['fitted_ratios'])} are fitted: the model is calibrated to their Table 3.1 "
                 "ratios to oss1x (weight 0.03 inside a factor 1.5; models/README.md). The damped column is a "
                 "prediction. " if r["fitted_ratios"] else "Every other number is a prediction. ")
-             + "Damped: banded MSE damping of phase2_60.", "",
+             + "Damped: the banded MSE damping of phase2_60 (measured properties) added to Table 2.1's identified "
+               "inherent damping, at the identified-corrected frequencies (the undamped column's basis, so the "
+               "reduction compares like with like). Beside it, as a second route, the damped model with Table 2.3's "
+               "identified frequencies and damping (the report's model of the damped article after its test).", "",
              "| output | cemsim | Table 3.1 predicted | ratio | Table 3.1 measured | cemsim damped | "
-             "Table 4.17 predicted | ratio | Table 4.17 measured |", "|---|---|---|---|---|---|---|---|---|"]
+             "with Table 2.3 ID | Table 4.17 predicted | ratio | Table 4.17 measured |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     d = r["damped"]
     for k in KEYS:
         lines.append(f"| {k} | {r['rms_arcsec'][k]:.1f} | {TABLE_3_1['predicted'][k]:.1f} | "
                      f"{r['ratio_to_table_3_1'][k]:.2f} | {TABLE_3_1['measured'][k]:.1f} | {d['rms_arcsec'][k]:.1f} | "
-                     f"{TABLE_4_17['predicted_damped'][k]:.1f} | {d['ratio_to_table_4_17'][k]:.2f} | "
+                     f"{t23[k]:.1f} | {TABLE_4_17['predicted_damped'][k]:.1f} | {d['ratio_to_table_4_17'][k]:.2f} | "
                      f"{TABLE_4_17['measured_damped'][k]:.1f} |")
     return lines, r
 

@@ -8,9 +8,10 @@ a dask.distributed cluster (``client``). Per case:
 
 - the added damping (%) of the report's dominant modes 7-11 and 20-23, each damped mode tracked to an undamped
   one by MAC and named by its Table 2.1 match;
-- the open-loop RMS LOS (arc-sec) of the damped plant (MSE damping + 0.1 % inherent, as Table 4.17's route) for
-  the 1-10 Hz thruster disturbance of the calibrated intensity, and its reduction from the undamped plant
-  (Table 2.1 identified values).
+- the open-loop RMS LOS (arc-sec) of the damped plant for the 1-10 Hz thruster disturbance of the calibrated
+  intensity, and its reduction from the undamped plant (Table 2.1 identified values). The damped plant is on the
+  same basis: Table 2.1's identified (inherent) damping plus the MSE added damping, at the identified-corrected
+  frequencies (:func:`cemsim.plant.inherent_damped_overrides`; 0.1 % + MSE on the modes Table 2.1 does not list).
 
 Built-in studies: :func:`temperature_cases` (design-equation properties from 70 to 79.5 deg F, the range of the
 DYAD 606 law), :func:`loss_factor_cases` (the measured loss factors scaled), :func:`group_cases` (each damper
@@ -114,17 +115,19 @@ def _named_modes(modes):
 def run_case(structure, modes, case, intensity, filter_order=4):
     """Evaluate one case (banded MSE + open-loop covariance); a JSON-ready dict."""
     from cemsim.openloop import _los_rms
-    from cemsim.plant.build import DEFAULT_DAMPING, build_plant, damped_modal_data, track_modes
+    from cemsim.plant.build import (DEFAULT_DAMPING, build_plant, damped_modal_data, inherent_damped_overrides,
+                                    track_modes)
 
     freq, zeta, phi = damped_modal_data(structure, case.layout, case.properties)
     tracked = track_modes(structure, phi, modes)
     named = _named_modes(modes)
-    added = {}
-    for j, i in enumerate(tracked):
-        rm = named.get(int(i))
-        if rm in DOMINANT:
-            added[str(rm)] = 100.0 * (float(zeta[j]) - DEFAULT_DAMPING)  # zeta = inherent 0.1 % + MSE
-    plant = build_plant(structure, freq, zeta, phi, source=f"what-if {case.label}")
+    mse_added = zeta - DEFAULT_DAMPING  # damped_modal_data: zeta = 0.1 % + MSE
+    added = {str(named[int(i)]): 100.0 * float(mse_added[j]) for j, i in enumerate(tracked)
+             if named.get(int(i)) in DOMINANT}
+    # on the undamped reference's basis (Table 2.1 identified, open_loop_rms): inherent + added damping
+    overrides = inherent_damped_overrides(structure, freq, mse_added, phi, modes, tracked=tracked)
+    plant = build_plant(structure, freq, zeta, phi, overrides={o["mode"]: (o["freq_hz"], o["zeta"]) for o in overrides},
+                        source=f"what-if {case.label}")
     rms = _los_rms(plant, intensity, filter_order)
     return {"label": case.label, "layout": case.layout.name, "dampers": len(case.layout.members),
             "properties": case.properties.name, "added_damping_pct": added, "rms_arcsec": rms}

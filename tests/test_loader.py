@@ -238,6 +238,10 @@ BAD_INPUTS = {
     "boolean as number": (_set(("truss", 0, "width"), True), "truss[0].width"),
     "vector of two": (_set(("truss", 0, "origin"), [0.0, 0.0]), "truss[0].origin"),
     "zero direction": (_set(("thruster", 0, "direction"), [0.0, 0.0, 0.0]), "thruster[0].direction"),
+    "mount angle disagrees with the direction": (
+        _set(("accelerometer", 0, "mount_angle_deg"), 0.0),  # a vertical axis is at 90 deg
+        "accelerometer[0].mount_angle_deg",
+    ),
     "up not perpendicular to axis": (_set(("truss", 0, "up"), [1.0, 0.0, 1.0]), "truss[0].up"),
     "tube id >= od": (
         _set(
@@ -359,6 +363,15 @@ def test_message_names_the_offending_value(case, word):
     with pytest.raises(ModelFileError) as info:
         model_from_dict(raw, file=FILE)
     assert word in str(info.value)
+
+
+def test_stations_are_numbered_and_the_mount_angle_follows_the_direction():
+    raw = valid_model()
+    raw["accelerometer"] = [{"index": 2, "node": "t.2.1", "direction": [0.0, 0.6, 0.8]},
+                            {"index": 1, "node": "t.2.0", "direction": [0.0, 1.0, 0.0], "mount_angle_deg": 0.0}]
+    d = model_from_dict(raw, file=FILE)
+    assert [a.index for a in d.accelerometers] == [1, 2]  # index order, whatever the file order
+    assert d.accelerometers[1].mount_angle_deg == pytest.approx(np.degrees(np.arcsin(0.8)), abs=1e-9)
 
 
 def test_model_without_nodes_is_rejected():

@@ -80,3 +80,40 @@ def test_a_model_without_ratio_targets_fits_none():
     extras = {k: v for k, v in structure.definition.extras.items() if k != "los_ratio_targets"}
     bare = dataclasses.replace(structure, definition=dataclasses.replace(structure.definition, extras=extras))
     assert fitted_ratios(bare) == []
+
+
+def test_damped_prediction_is_on_the_undamped_basis(result):
+    # The damped column adds the MSE damping to Table 2.1's identified (inherent) damping at identified-corrected
+    # frequencies, the undamped column's basis: a layout without dampers must give the undamped plant back.
+    import dataclasses
+
+    from cemsim.damping.data import load_layout
+    from cemsim.modal import solve_modes
+    from cemsim.openloop import _los_rms
+    from cemsim.plant import damped_plant
+
+    structure = build_structure()
+    modes = solve_modes(structure)
+    none = dataclasses.replace(load_layout("phase2_60"), name="no dampers", members=(), groups=())
+    plant = damped_plant(structure, none, inherent=True, undamped_modes=modes)
+    rms = _los_rms(plant, result["disturbance_intensity"], 4)
+    for k in KEYS:
+        assert rms[k] == pytest.approx(result["rms_arcsec"][k], rel=1e-6), k
+
+
+def test_mse_prediction_agrees_with_the_table_2_3_identified_damped_model(result):
+    # Two routes to the damped open loop: the MSE prediction (design-stage: inherent + added damping) and the
+    # model with Table 2.3's damping identified on the damped article. They agree within 5 % (measured <= 1.3 %).
+    from cemsim.openloop import _los_rms
+    from cemsim.plant import damped_plant
+
+    t23 = _los_rms(damped_plant(build_structure(), "phase2_60", identified=True), result["disturbance_intensity"], 4)
+    for k in KEYS:
+        assert result["damped"]["rms_arcsec"][k] == pytest.approx(t23[k], rel=0.05), k
+
+
+def test_damped_plant_takes_one_basis():
+    with pytest.raises(CemsimError, match="not both"):
+        from cemsim.plant import damped_plant
+
+        damped_plant(build_structure(), "phase2_60", identified=True, inherent=True)

@@ -246,6 +246,17 @@ def test_unknown_signal_names_raise_a_clear_error(small_plant):
         small_plant.frequency_response([1.0], outputs=["los_x"])
 
 
+def test_a_plant_needs_table_2_2s_eight_numbered_thrusters(cem):
+    import dataclasses
+
+    from cemsim.errors import CemsimError
+
+    structure, modes = cem
+    seven = dataclasses.replace(structure.definition, thrusters=structure.definition.thrusters[:7])
+    with pytest.raises(CemsimError, match=r"8 thrusters of Table 2.2 numbered 1-8.*\[1, 2, 3, 4, 5, 6, 7\]"):
+        plant_from_modes(dataclasses.replace(modes, structure=dataclasses.replace(structure, definition=seven)))
+
+
 def test_options_and_identified_overrides(cem):
     _, modes = cem
     plant = plant_from_modes(modes, identified=True)

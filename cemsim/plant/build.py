@@ -29,10 +29,13 @@ from cemsim.plant.model import OSS_GIMBALS, ModalPlant
 
 __all__ = ["DEFAULT_DAMPING", "TABLE_2_1_IDENTIFIED", "TABLE_2_3_IDENTIFIED", "build_plant", "damped_modal_data",
            "TABLE_2_3_TO_2_1", "damped_identified_overrides", "track_modes",
-           "damped_plant", "identified_overrides", "identified_damped_overrides", "plant_from_modes",
+           "damped_plant", "identified_overrides", "identified_damped_overrides", "inherent_damped_overrides",
+           "plant_from_modes",
            "station_rotation"]
 
-#: Damping ratio of modes without an identified value (report §2.2.1: elastic modes not in Table 2.1).
+#: Damping ratio of modes without an identified value. Report §2.2.1: "elastic modes not listed in Table 2.1 were
+#: assumed to have 0.1 damping ratio"; read as 0.1 percent (interpretation: Table 2.1 gives damping in percent, its
+#: elastic modes have 0.22-0.45 %, and a ratio of 0.1 would be ten times the damped article's).
 DEFAULT_DAMPING = 0.001
 
 #: Table 2.1 ID columns: report mode number -> (description, FEM Hz, ID Hz, ID damping %).
@@ -182,6 +185,11 @@ def build_plant(structure, freq_hz, zeta, phi, *, keep_modes=None, gimbal=True, 
     phi_k = phi[:, keep - 1]
     g = structure.definition.gravity if gravity is None else float(gravity)
     definition = structure.definition
+    numbers = [st.index for st in definition.thrusters]
+    gain, sigma = thruster_gains_si()
+    if numbers != list(range(1, gain.size + 1)):
+        raise CemsimError(f"model {structure.name!r}: the plant needs the {gain.size} thrusters of Table 2.2 numbered "
+                          f"1-{gain.size} (their gains and break frequencies); the model has thrusters {numbers}")
     h, _, _ = _station_rows(structure, definition.thrusters, phi_k, rotation_method)
     n = keep.size
     outputs, kinds, cd, cv, ca = [], [], [], [], []
@@ -222,7 +230,6 @@ def build_plant(structure, freq_hz, zeta, phi, *, keep_modes=None, gimbal=True, 
             ca.append(zero)
     if not outputs:
         raise CemsimError("the plant has no outputs: keep accelerometers, velocities, gimbal LOS or modal outputs")
-    gain, sigma = thruster_gains_si()
     return ModalPlant(
         mode_numbers=keep, omega=2.0 * np.pi * freq[keep - 1], zeta=zeta[keep - 1], h=h,
         c_disp=np.array(cd), c_vel=np.array(cv), c_acc=np.array(ca), outputs=tuple(outputs),
@@ -374,17 +381,58 @@ def damped_identified_overrides(structure, freq_hz, phi, undamped_modes=None):
     return sorted(out, key=lambda o: o["mode"])
 
 
+def inherent_damped_overrides(structure, freq_hz, added, phi, undamped_modes=None, tracked=None):
+    """The damped model on the undamped identified plant's basis: the report's "total predicted damping is the
+    sum of the structure inherent damping and the added damping from the damping treatment" (§4.3.4).
+
+    Each damped mode is tracked to an undamped mode by MAC (``tracked``: :func:`track_modes`, computed when not
+    given). A damped mode whose undamped mode has a Table 2.1 identified value takes zeta = the identified
+    (inherent) damping + ``added`` (its MSE added damping, a ratio) and the frequency ``freq_hz`` times the
+    undamped mode's identified-to-FEM ratio (the test-to-model correction of :func:`identified_overrides`).
+    The other modes keep their MSE values. This is the damped counterpart of ``plant_from_modes(modes,
+    identified=True)`` for any layout and damper properties (what-if studies), where Table 2.3, identified on the
+    phase2_60 article, does not apply; a layout without dampers gives the undamped identified plant.
+    """
+    if undamped_modes is None:
+        from cemsim.modal import solve_modes
+
+        undamped_modes = solve_modes(structure)
+    tracked = track_modes(structure, phi, undamped_modes) if tracked is None else tracked
+    by_mode = {o["mode"]: o for o in identified_overrides(undamped_modes)}
+    out = []
+    for r, u in enumerate(tracked):
+        o = by_mode.get(int(u) + 1)
+        if o is None:
+            continue
+        out.append({"mode": r + 1, "report_mode": o["report_mode"],
+                    "description": f"{o['description']} (Table 2.1 ID inherent + MSE added)",
+                    "fem_freq_hz": float(freq_hz[r]), "freq_hz": float(freq_hz[r]) * o["freq_hz"] / o["fem_freq_hz"],
+                    "zeta": o["zeta"] + float(added[r]), "matched_by_name": o["matched_by_name"]})
+    return out
+
+
 def damped_plant(structure, layout="phase2_60", identified=False, properties="measured", undamped_modes=None,
-                 **options):
-    """The damped plant (banded MSE modes of ``layout``); with ``identified``, Table 2.3 on the elastic modes
-    and Table 2.1 on the rigid-body modes (:func:`damped_identified_overrides`; ``undamped_modes`` are the
-    structure's undamped modes, solved when not given)."""
+                 inherent=False, **options):
+    """The damped plant (banded MSE modes of ``layout``, zeta = 0.1 % + MSE at the FEM frequencies).
+
+    With ``identified``, Table 2.3 on the elastic modes and Table 2.1 on the rigid-body modes
+    (:func:`damped_identified_overrides`: the report's model of the damped phase2_60 article after its test).
+    With ``inherent``, Table 2.1's identified damping plus the MSE added damping, at the FEM frequencies
+    corrected by Table 2.1's ratios (:func:`inherent_damped_overrides`: the prediction on the undamped
+    identified plant's basis). ``undamped_modes`` are the structure's undamped modes, solved when not given.
+    """
+    if identified and inherent:
+        raise CemsimError("damped_plant: choose identified (Table 2.3) or inherent (Table 2.1 + MSE), not both")
     freq, zeta, phi = damped_modal_data(structure, layout, properties)
-    overrides = damped_identified_overrides(structure, freq, phi, undamped_modes) if identified else []
+    if identified:
+        overrides, tag = damped_identified_overrides(structure, freq, phi, undamped_modes), " (Table 2.3 ID)"
+    elif inherent:
+        overrides = inherent_damped_overrides(structure, freq, zeta - DEFAULT_DAMPING, phi, undamped_modes)
+        tag = " (Table 2.1 ID inherent + MSE)"
+    else:
+        overrides, tag = [], ""
     plant = build_plant(structure, freq, zeta, phi, overrides={o["mode"]: (o["freq_hz"], o["zeta"]) for o in overrides},
-                        source=f"{structure.name} damped {getattr(layout, 'name', layout)}"
-                        + (" (Table 2.3 ID)" if identified else ""),
-                        **options)
+                        source=f"{structure.name} damped {getattr(layout, 'name', layout)}{tag}", **options)
     return _annotate(plant, overrides)
 
 

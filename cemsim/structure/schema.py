@@ -127,7 +127,7 @@ class StationDef:
     index: int
     node: str
     direction: np.ndarray
-    mount_angle_deg: float = 0.0
+    mount_angle_deg: float = 0.0  # alpha of eq. 2.4: the axis' angle from the horizontal plane (deg)
     name: str = ""
 
 
@@ -460,6 +460,7 @@ def model_from_dict(raw, file="<dict>"):
             if st.index in seen:
                 raise ModelFileError(file, f"{kind}[{i}].index", f"duplicate {kind} index {st.index}")
             seen.add(st.index)
+        stations.sort(key=lambda st: st.index)  # numbered stations: file order does not matter
     extra_tables = top.raw("extras", None)
     if extra_tables is not None:
         if not isinstance(extra_tables, dict):
@@ -819,9 +820,17 @@ class _Builder:
 
     def station(self, r, accelerometer=False):
         idx = self.node(r, "node")
-        st = StationDef(r.int("index", minimum=1), self.names[idx], r.vector("direction", unit=True),
-                        r.number("mount_angle_deg", "dimensionless", 0.0) if accelerometer else 0.0,
-                        r.str("name", ""))
+        index, direction = r.int("index", minimum=1), r.vector("direction", unit=True)
+        # the mount angle alpha of eq. 2.4 is the output axis' angle from the horizontal plane (z is up):
+        # the direction fixes it, so a given value must agree (the gravity term uses cos alpha)
+        elevation = float(np.degrees(np.arcsin(np.clip(direction[2], -1.0, 1.0))))
+        mount = elevation
+        if accelerometer:
+            mount = r.number("mount_angle_deg", "dimensionless", elevation)
+            if abs(np.cos(np.radians(mount)) - np.cos(np.radians(elevation))) > 1e-2:
+                r.fail("mount_angle_deg", f"{mount:g} deg disagrees with the direction {list(direction)}, whose "
+                                          f"angle from the horizontal plane is {elevation:.1f} deg")
+        st = StationDef(index, self.names[idx], direction, mount, r.str("name", ""))
         r.done()
         return st
 
