@@ -206,12 +206,18 @@ def test_osborne_handles_reducible_matrices():
 
 
 def test_plant_margins_inputs_and_outputs():
-    # with a scalar controller C = c I, L_u = C G and L_y = G C have the same singular values
+    # the input loop is broken at the plant inputs, L_u = C G; the output loop at the sensors, L_y = G C. With a
+    # full controller the two differ, and each must be the direct sigma_min(I + L) of its own loop.
     rng = np.random.default_rng(4)
     G = rng.standard_normal((10, 3, 3)) + 1j * rng.standard_normal((10, 3, 3))
-    C = np.broadcast_to(0.3 * np.eye(3), (10, 3, 3))
-    pm = plant_margins(G, C, np.linspace(1, 10, 10))
-    np.testing.assert_allclose(pm.inputs.sigma, pm.outputs.sigma, rtol=1e-12)
+    C = 0.3 * (rng.standard_normal((10, 3, 3)) + 1j * rng.standard_normal((10, 3, 3)))
+    pm = plant_margins(G, C, np.linspace(1, 10, 10), scaling=False)
+    eye = np.eye(3)
+    np.testing.assert_allclose(pm.inputs.sigma_min_unscaled,
+                               np.linalg.svd(eye + C @ G, compute_uv=False)[:, -1], rtol=1e-12)
+    np.testing.assert_allclose(pm.outputs.sigma_min_unscaled,
+                               np.linalg.svd(eye + G @ C, compute_uv=False)[:, -1], rtol=1e-12)
+    assert np.max(np.abs(pm.inputs.sigma_min_unscaled - pm.outputs.sigma_min_unscaled)) > 1e-3  # they differ
     assert pm.inputs.location == "input" and pm.outputs.location == "output"
     with pytest.raises(AnalysisError):
         plant_margins(G, C[:, :2, :], np.linspace(1, 10, 10))

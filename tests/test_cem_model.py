@@ -163,21 +163,28 @@ def test_laser_tower_longerons_have_the_report_stiffness(members):
     np.testing.assert_allclose(k, 175000.0 * 4.4482216152605 / 0.0254, rtol=1e-12)
 
 
-def test_every_parameter_states_its_provenance(definition):
+def test_the_tuned_parameters_are_the_calibrated_ones(definition):
+    # (the loader already requires a report/assumed/tuned/derived source and a value within the bounds)
+    # a parameter with bounds is tuned by `cemsim calibrate --write`, which says so; no other is called tuned
     for p in definition.parameters.values():
-        assert p.source.split()[0].rstrip(":") in ("report", "assumed", "tuned", "derived"), p.name
-        if p.bounds is not None:
-            assert p.bounds[0] <= p.value <= p.bounds[1], p.name
+        assert (p.bounds is not None) == p.source.startswith("tuned by cemsim calibrate"), (p.name, p.source)
 
 
 # ---- calibration acceptance (Table 2.1, FEM column) -------------------------------------------
+def _issue_tolerance_pct(index):
+    """Issue 3's acceptance on Table 2.1's FEM column (written here: the model file's own tolerance_pct, which
+    the calibration uses, must not loosen it): 15 % rigid body, 5 % modes 7-11, 10 % modes 20-23."""
+    return 15.0 if index <= 6 else 5.0 if index <= 11 else 10.0
+
+
 @pytest.mark.parametrize("index", range(1, 12))
 def test_modes_1_to_11_in_order_within_tolerance(cem, index):
     _, _, matches = cem
     m = matches[index]
     assert m.by_name, f"report mode {index} ({m.description}) has no computed mode of that name"
     assert m.matched_index == index, f"{m.description} is mode {m.matched_index}, not {index}"
-    assert abs(m.error_pct) <= m.tolerance_pct, f"{m.description}: {m.error_pct:+.1f} %"
+    assert m.tolerance_pct <= _issue_tolerance_pct(index)
+    assert abs(m.error_pct) <= _issue_tolerance_pct(index), f"{m.description}: {m.error_pct:+.1f} %"
 
 
 @pytest.mark.parametrize("index", [20, 21, 22, 23])
@@ -185,7 +192,8 @@ def test_modes_20_to_23_present_within_tolerance(cem, index):
     _, _, matches = cem
     m = matches[index]
     assert m.by_name, f"report mode {index} ({m.description}) has no computed mode of that name"
-    assert abs(m.error_pct) <= m.tolerance_pct, f"{m.description}: {m.error_pct:+.1f} %"
+    assert m.tolerance_pct <= _issue_tolerance_pct(index)
+    assert abs(m.error_pct) <= _issue_tolerance_pct(index), f"{m.description}: {m.error_pct:+.1f} %"
 
 
 def test_number_of_modes_below_30_hz(cem):

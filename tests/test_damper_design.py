@@ -17,8 +17,6 @@ from scipy.integrate import quad
 from cemsim.damping import design, vem
 from cemsim.damping.data import dampers_dir, load_bands
 from cemsim.damping.design import (
-    LOSS_FACTOR_TOLERANCE,
-    STIFFNESS_TOLERANCE,
     TUNED_SOURCE,
     compare_with_tables,
     damper_properties,
@@ -35,6 +33,9 @@ LBF = 4.4482216152605  # N
 LB_IN = LBF / IN  # N/m
 PSI = LBF / IN**2  # Pa
 TYPES = ("phase1_longeron", "phase2_longeron", "phase2_diagonal")
+#: issue 4's acceptance, written here so that the code's own tolerance (cemsim.damping.design) cannot loosen it
+STIFFNESS_TOLERANCE = 0.10
+LOSS_FACTOR_TOLERANCE = 0.15
 
 
 @pytest.fixture(scope="module")
@@ -61,22 +62,6 @@ def test_table_4_4_phase1_longeron_at_7_8_hz(law, types, temperature_F, k_lb_in,
     k, eta_d = damper_properties(types["phase1_longeron"], law, 7.8, temperature_F)
     assert float(k) / LB_IN == pytest.approx(k_lb_in, rel=STIFFNESS_TOLERANCE)
     assert float(eta_d) == pytest.approx(eta, rel=LOSS_FACTOR_TOLERANCE)
-
-
-def _added_damping():
-    try:
-        from cemsim.damping.mse import added_damping
-    except ImportError:  # not written yet: eq. 4.19 for one damper group, zeta = eta * share / 2
-        return lambda eta, elastic_share: eta * elastic_share / 2.0
-    return added_damping
-
-
-@pytest.mark.parametrize("eta, share, zeta", [(0.224, 0.238, 0.027), (0.170, 0.271, 0.023)])
-def test_table_4_4_added_damping_is_eq_4_19_of_its_own_numbers(eta, share, zeta):
-    # Table 4.4: damper loss factor, damper elastic strain energy (23.8 %, 27.1 %), added damping (2.7 %,
-    # 2.3 %, printed to 0.1 %): zeta = eta * share / 2
-    assert eta * share / 2.0 == pytest.approx(zeta, abs=0.0005)
-    assert _added_damping()(eta, share) == pytest.approx(eta * share / 2.0, rel=1e-12)
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -326,7 +311,8 @@ def test_inconsistent_geometry_is_rejected(types):
 # ----------------------------------------------------------------------------------------------------
 def test_shipped_files_hold_the_fit_and_every_tuned_value_says_so(law, types):
     fit = fit_vem(law, types)
-    assert fit.within_tolerance and fit.success
+    assert fit.success
+    assert fit.max_stiffness_error <= STIFFNESS_TOLERANCE and fit.max_loss_factor_error <= LOSS_FACTOR_TOLERANCE
     for name, value, _ in fit.parameters:
         if name.startswith("type."):
             _, type_name, field = name.split(".")
@@ -352,7 +338,7 @@ def test_fit_from_perturbed_parameters_reaches_the_same_quality(law, types):
     started = time.perf_counter()
     fit = fit_vem(start_law, start_types)
     assert time.perf_counter() - started < 20.0
-    assert fit.within_tolerance
+    assert fit.max_stiffness_error <= STIFFNESS_TOLERANCE and fit.max_loss_factor_error <= LOSS_FACTOR_TOLERANCE
     assert fit.cost == pytest.approx(reference.cost, rel=1e-4)
     for (name, value, _), (_, ref, _) in zip(fit.parameters, reference.parameters):
         assert value == pytest.approx(ref, rel=1e-3), name

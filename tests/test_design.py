@@ -13,7 +13,7 @@ import pytest
 
 from cemsim.analysis import closed_loop_modal_damping
 from cemsim.cli import main
-from cemsim.control.evaluate import KEYS, close_loop_matrices, gain_limit
+from cemsim.control.evaluate import DOMINANT_MODES, KEYS, close_loop_matrices, gain_limit
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -129,12 +129,13 @@ def test_a14_keeps_the_variance_of_the_modes_it_leaves_undamped(a14):
                                                                       rel=0.15), (k, mode)
 
 
-@pytest.mark.xfail(strict=True, reason="yaw first bending/torsion (report mode 9) closed-loop damping 10.8 % vs "
-                                       "Table 3.7's 7.6 % (modes 7, 8: 14.6 / 5.2 % vs 14.8 / 5.0 %)")
-def test_a14_closed_loop_damping_within_2_points_of_table_3_7(a14):
-    for mode, ref in a14.report["closed_loop_damping_pct"].items():
-        if mode in a14.closed_loop_damping_pct:
-            assert a14.closed_loop_damping_pct[mode] == pytest.approx(ref, rel=0, abs=2.0), mode
+@pytest.mark.parametrize("mode", [
+    pytest.param(str(m), marks=pytest.mark.xfail(
+        strict=True, reason="yaw first bending/torsion (report mode 9) closed-loop damping 10.8 % vs Table 3.7's "
+                            "7.6 %")) if m == 9 else str(m) for m in DOMINANT_MODES])
+def test_a14_closed_loop_damping_within_2_points_of_table_3_7(a14, mode):
+    ref = a14.report["closed_loop_damping_pct"][mode]
+    assert a14.closed_loop_damping_pct[mode] == pytest.approx(ref, rel=0, abs=2.0), mode
 
 
 def test_a14_output_margin_requirement(a14):

@@ -489,10 +489,8 @@ def test_cem_member_numbering(cem_members, member_id, group, bay):
     assert (member.group, member.bay) == (group, bay)
 
 
-def test_cem_member_ids_unique_and_kinds_match_groups(cem_members):
-    d = load_model()
-    ids = [m.id for m in d.members]
-    assert len(ids) == len(set(ids))
+def test_cem_member_kinds_match_groups():
+    d = load_model()  # (unique ids: the loader rejects duplicates, BAD_INPUTS above)
     for m in d.members:
         if m.kind == "longeron":
             assert "Longerons" in m.group
@@ -500,4 +498,3 @@ def test_cem_member_ids_unique_and_kinds_match_groups(cem_members):
             assert "Cables" in m.group
     # longerons of the main truss: 4 per bay, 62 bays
     assert sum(m.kind == "longeron" and m.group.startswith("Main Truss") for m in d.members) == 4 * 62
-    assert 45 in cem_members

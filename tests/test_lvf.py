@@ -224,13 +224,13 @@ def test_flown_lvf_1_2_damps_modes_above_hac_bandwidth(flown, open_loop_zeta_pct
         assert ev.closed_loop_damping_pct[k] >= 2 * open_loop_zeta_pct[k], k
 
 
-@pytest.mark.xfail(strict=True, reason="LVF 1.2 flown damps the laser tower/main truss mode (report mode 20) to "
-                                       "1.88 %, more than Table 3.7's HAC/LAC 1.2 1.3 % (+-0.5); modes 10, 11, 22: "
-                                       "1.01 / 0.71 / 0.60 % vs 0.8 / 0.8 / 0.5 %")
-def test_flown_lvf_1_2_damping_beside_table_3_7(flown):
+@pytest.mark.parametrize("k", ["10", "11", pytest.param("20", marks=pytest.mark.xfail(
+    strict=True, reason="LVF 1.2 flown damps the laser tower/main truss mode (report mode 20) to 1.88 %, more than "
+                        "Table 3.7's HAC/LAC 1.2 1.3 % (+-0.5)")), "22"])
+def test_flown_lvf_1_2_damping_beside_table_3_7(flown, k):
+    # (measured: modes 10, 11, 22 at 1.01 / 0.71 / 0.60 % against 0.8 / 0.8 / 0.5 %)
     ev = flown["lvf-1.2"]
-    for k in ("10", "11", "20", "22"):
-        assert ev.closed_loop_damping_pct[k] == pytest.approx(TABLE_3_7_HACLAC_1_2[k][1], rel=0, abs=0.5), k
+    assert ev.closed_loop_damping_pct[k] == pytest.approx(TABLE_3_7_HACLAC_1_2[k][1], rel=0, abs=0.5), k
 
 
 def test_flown_lvf_1_2_damps_second_torsion(flown, open_loop_zeta_pct):

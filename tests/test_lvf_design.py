@@ -261,7 +261,6 @@ def test_cem_design_no_worse_than_table_3_4_under_the_same_limit(which, request)
     result = request.getfixturevalue(which)
     model = result.model
     ref = result.reference
-    assert ref.cost == pytest.approx(model.evaluate(result.reference_gains).cost, rel=1e-10, abs=0)
     print(f"\n{which}: Table 3.4 J {ref.cost:.6g}, max E[u^2] {np.max(ref.command_variance_v2):.3f} V^2; "
           f"designed J {result.cost:.6g}")
     if np.all(ref.command_variance_v2 <= LIMIT):

@@ -223,15 +223,8 @@ def test_cem_lateral_pendulum_gravity_term(cem):
     assert rot_plate == pytest.approx(rot_nodes, rel=1e-4)
     assert plant.c_acc[row, 0] == pytest.approx(h, rel=1e-12)
     assert plant.c_disp[row, 0] == pytest.approx(structure.definition.gravity * rot_nodes, rel=1e-4)
-    # the sensor reads h xi (g / L_eff - w^2) with y = L_eff theta_x; the sign and size of the roll part of this
-    # mode (L_eff) depend on the suspension model ("very sensitive", report §2.2.3, Fig. 2.22), so only the
-    # reading's form is checked (closed form: test_point_pendulum_accelerometer_reads_the_applied_force_per_mass)
-    g = structure.definition.gravity
-    L_eff = h / rot_plate
-    omega = plant.omega[0]
-    xi = 1.0
-    reading = plant.c_acc[row, 0] * (-omega ** 2 * xi) + plant.c_disp[row, 0] * xi
-    assert reading == pytest.approx(h * xi * (g / L_eff - omega ** 2), rel=1e-9)
+    # (the sign and size of this mode's roll part depend on the suspension model, "very sensitive" (report
+    # §2.2.3, Fig. 2.22); the reading's closed form: test_point_pendulum_accelerometer_reads_the_applied_force_per_mass)
 
 
 # --- names and options -------------------------------------------------------------------------------

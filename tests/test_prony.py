@@ -288,7 +288,6 @@ def fits():
 @pytest.mark.parametrize("damper_type", TYPES)
 def test_fit_meets_the_tolerance_over_1_to_30_hz(fits, source, damper_type):
     fit = fits[source][damper_type]
-    assert fit.within_tolerance
     assert fit.max_storage_error <= RTOL_STORAGE and fit.max_loss_factor_error <= RTOL_LOSS_FACTOR
     # Own check on an independent dense grid against the target curve.
     target = band_target(damper_type, source)

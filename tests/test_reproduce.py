@@ -5,6 +5,7 @@ import json
 import pytest
 
 from cemsim.cli import main
+from cemsim.plant import TABLE_2_1_IDENTIFIED
 from cemsim.reproduce import CONTROLLERS, TABLE_4_7
 
 
@@ -18,7 +19,7 @@ def test_reproduce_writes_report_results_and_picture(reproduction):
     assert [r["report_index"] for r in rows] == [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 20, 21, 22, 23]
     for r in rows:
         if r["freq_hz"] is not None:
-            assert r["ratio"] == pytest.approx(r["freq_hz"] / r["report_freq_hz"], rel=1e-12)
+            assert r["report_freq_hz"] == pytest.approx(TABLE_2_1_IDENTIFIED[r["report_index"]][1], abs=5e-4)
             assert f"{r['report_freq_hz']:.3f}" in report
     assert set(results["table_4_7"]) == set(TABLE_4_7)
     # every controller of the report, evaluated, beside its table

@@ -128,17 +128,27 @@ def test_open_loop_random_covariance_is_the_table_3_1_analysis(cem_structure, ce
         assert r.predicted_arcsec[k] == pytest.approx(v, rel=0.01), k
 
 
-def test_random_test_matches_the_covariance_of_the_same_loop(plant, a14, intensity):
+def test_random_test_matches_the_covariance_of_the_same_loop(plant, a14, intensity, a14_evaluation):
     """A 1200 s record. Statistical tolerances: five 300 s records scattered by ~6 % (J_p), ~2 % (commands) and
     up to 12 % (a single y LOS, pitch bending at 5.7 % closed-loop damping); 4x longer halves that."""
+    import control
+
+    from cemsim.analysis import band_limited_noise_filter, covariance_rms
+
     r = random_test(plant, a14, intensity, duration_s=1200.0, seed=11)
     sim = np.array(list(r.rms_arcsec.values()))
     cov = np.array(list(r.predicted_arcsec.values()))
     assert np.sum(sim**2) == pytest.approx(np.sum(cov**2), rel=0.10)
     np.testing.assert_allclose(sim, cov, rtol=0.15)
     np.testing.assert_allclose(r.rms_volts, r.predicted_volts, rtol=0.05)
-    # the covariance of the digital loop is the continuous evaluation's prediction (Table 3.2 column)
-    assert r.disturbance_rms_volts == pytest.approx(1.84, rel=0.05)
+    # the 350 Hz loop's covariance is the continuous evaluation's prediction (the Table 3.2 column's route) up to
+    # the discretization (measured <= 0.5 %)
+    np.testing.assert_allclose(r.predicted_volts, a14_evaluation.rms_volts, rtol=0.02)
+    for k, v in a14_evaluation.rms_arcsec.items():
+        assert r.predicted_arcsec[k] == pytest.approx(v, rel=0.02), k
+    # the simulated disturbance has the 1-10 Hz filter's RMS at the intensity (1200 s x 8 channels: ~0.4 % scatter)
+    expected = float(covariance_rms(control.ss(band_limited_noise_filter(1.0, 10.0, order=4)), intensity).rms[0])
+    assert r.disturbance_rms_volts == pytest.approx(expected, rel=0.02)
 
 
 def test_loop_rejects_bad_input(plant, a14):

@@ -65,13 +65,12 @@ def test_auto_tune_a14(tuned_a14):
     t = tuned_a14
     hand_v = sum(max(0.0, 0.5 - t.hand[k]) for k in ("sigma_min_input", "sigma_min_output"))
     tuned_v = sum(max(0.0, 0.5 - t.tuned[k]) for k in ("sigma_min_input", "sigma_min_output"))
-    assert tuned_v <= hand_v  # the hand-tuned A1.4 misses the input margin on our plant (0.430)
-    assert t.tuned["rolloff_db"] >= t.hand["rolloff_db"]
+    # the hand-tuned A1.4 misses the input margin (0.430) and the roll-off (1.5 dB) on our plant; within 24
+    # syntheses the tuner finds weights that meet both (measured: 0.510 / 0.623, 10.0 dB in 22 evaluations)
+    assert hand_v > 0 and t.hand["rolloff_db"] < 10.0
+    assert t.feasible and tuned_v == 0.0 and t.tuned["rolloff_db"] >= 10.0
     assert t.evaluations <= 24
     assert t.tuned_evaluation.closed_loop_stable and t.tuned_evaluation.controller_stable
-    # the reported feasibility is the loop's constraints on the tuned design
-    assert t.feasible == (t.tuned["sigma_min_input"] >= 0.5 and t.tuned["sigma_min_output"] >= 0.5
-                          and t.tuned["rolloff_db"] >= 10.0 and t.tuned["stable"])
 
 
 def test_quick_check_agrees_with_the_full_evaluation(tuned_a14, cem_modes):
