@@ -261,12 +261,19 @@ def cem_modes(cem_structure):
 
 
 @pytest.fixture(scope="session")
-def a14_evaluation(cem_structure, cem_modes):
-    """The H2/LQG A1.4 controller evaluated on the full plant (report §3.3.4), shared by the design tests."""
+def a14_controller(cem_modes):
+    """The H2/LQG A1.4 controller (report §3.3.4, printed weights) synthesized on the CEM (immutable)."""
     from cemsim.control import design_h2
+
+    return design_h2("h2-a1.4", cem_modes)
+
+
+@pytest.fixture(scope="session")
+def a14_evaluation(cem_structure, cem_modes, a14_controller):
+    """The H2/LQG A1.4 controller evaluated on the full plant (report §3.3.4), shared by the design tests."""
     from cemsim.control.evaluate import evaluate_controller
 
-    return evaluate_controller(design_h2("h2-a1.4", cem_modes), cem_structure, modes=cem_modes)
+    return evaluate_controller(a14_controller, cem_structure, modes=cem_modes)
 
 
 @pytest.fixture(scope="session")

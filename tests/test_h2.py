@@ -141,8 +141,8 @@ def test_spec_file_rejects_unknown_key(tmp_path):
         load_h2_spec(bad)
 
 
-def test_cem_a1_4_design_stabilizes_design_model(cem_modes):
-    c = design_h2("h2-a1.4", cem_modes)
+def test_cem_a1_4_design_stabilizes_design_model(a14_controller):
+    c = a14_controller
     assert c.n_states <= 60
     G = c.synthesis.plant_ss()
     cl = control.feedback(G, c.statespace)  # u = -C y

@@ -34,10 +34,8 @@ FIRST_THREE_HZ = (1.775, 2.432, 3.042)  # Table 2.1 ID frequencies of modes 7, 8
 
 
 @pytest.fixture(scope="module")
-def a14(cem_modes):
-    from cemsim.control import design_h2
-
-    return design_h2("h2-a1.4", cem_modes)
+def a14(a14_controller):
+    return a14_controller
 
 
 @pytest.fixture(scope="module")

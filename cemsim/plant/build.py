@@ -9,7 +9,9 @@ A station node that is attached to a rigid payload (every CEM thruster/accelerom
 four thruster plates) takes the payload's rotation DOFs (rx, ry, rz: small rotations about the global
 axes). Any other node takes the least-squares rigid rotation of the nodes joined to it by a member:
 theta minimizing sum_i |(u_i - u_0) - theta x (r_i - r_0)|^2 (:func:`station_rotation` with
-``method="nodes"``; the tests check both routes agree on a thruster plate).
+``method="nodes"``): a local average over the member neighbours, which equals a plate's rotation only where all
+neighbours are on the plate (the tests check both routes agree on an end plate; on the middle plate, whose
+node has neighbours in the next bay, the fit differs by up to ~20 % for the first elastic modes).
 
 Gravity term sign (eq. 2.4): the accelerometer reads the specific force along its axis u; a small rotation
 theta tilts u by theta x u, adding g theta . (u x z) = g theta . (g_hat x u) with g_hat = -z. So phi_ij is
