@@ -38,6 +38,16 @@ def _positive_float(text):
     return value
 
 
+def _seed(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a random seed must be an integer >= 0, not {text}")
+    return value
+
+
 def _nonnegative_float(text):
     try:
         value = float(text)
@@ -78,7 +88,11 @@ def _dask_client(args):
             except ImportError:
                 raise CemsimError("--workers/--scheduler need dask.distributed: pip install 'cemsim[scale]'") from None
             if args.scheduler:
-                client = Client(args.scheduler, timeout=10)
+                try:
+                    client = Client(args.scheduler, timeout=10)
+                except (OSError, ValueError, TimeoutError) as exc:
+                    raise CemsimError(f"--scheduler {args.scheduler}: cannot connect to a dask scheduler there "
+                                      f"({exc})") from None
             else:
                 cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None)
@@ -195,7 +209,7 @@ def _build_parser():
     _add_model(p)
     p.add_argument("--duration", type=_positive_float, default=None, metavar="S",
                    help="record length (s; default random 120, dwell 20, decay 20, frf 600, cpot 40)")
-    p.add_argument("--seed", type=int, default=1, metavar="N", help="random generator seed (default 1)")
+    p.add_argument("--seed", type=_seed, default=1, metavar="N", help="random generator seed (default 1)")
     p.add_argument("--gain", type=_nonnegative_float, default=1.0, metavar="K",
                    help="loop gain multiplier, CPOT (default 1; 0 is the open loop)")
     p.add_argument("--delay", choices=["sample", "pade"], default="sample",
@@ -254,7 +268,7 @@ def _build_parser():
     p.add_argument("--out", required=True, metavar="FILE.mcap", help="the recording to write (.mcap)")
     p.add_argument("--duration", type=_positive_float, default=20.0, metavar="S",
                    help="record length after 20 s of settling (s; default 20)")
-    p.add_argument("--seed", type=int, default=1, metavar="N", help="random generator seed (default 1)")
+    p.add_argument("--seed", type=_seed, default=1, metavar="N", help="random generator seed (default 1)")
     p.add_argument("--scene-rate", type=_nonnegative_float, default=30.0, metavar="HZ",
                    help="rate of the deformed-truss channel /cem/truss (Hz; default 30, 0 leaves it out)")
     p.add_argument("--magnification", type=_positive_float, default=None, metavar="X",
@@ -886,8 +900,10 @@ def _view(args):
     if args.what == "model" and suffix != ".glb":
         raise CemsimError(f"{out}: `view model` writes a .glb mesh; animated mode shapes: `view modes --out FILE.html`")
     numbers = _mode_list(args.modes)
-    if args.frames < 4 or args.frames % 4:
-        raise CemsimError(f"--frames must be a multiple of 4, got {args.frames}")
+    from cemsim.viz.scene import MAX_FRAMES
+
+    if not 4 <= args.frames <= MAX_FRAMES or args.frames % 4:
+        raise CemsimError(f"--frames must be a multiple of 4 from 4 to {MAX_FRAMES}, got {args.frames}")
     from cemsim.structure import build_structure
     from cemsim.viz.scene import export_glb, mode_shape_html
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from cemsim import __version__
+from cemsim.errors import CemsimError
 
 __all__ = ["reproduce", "TABLE_4_7"]
 
@@ -580,7 +582,14 @@ def reproduce(out="reproduction", progress=True, model=None):
     from cemsim.structure import build_structure, load_model
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise CemsimError(f"reproduce: the output folder {out} is a file")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CemsimError(f"reproduce: cannot make the output folder {out} ({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK):
+        raise CemsimError(f"reproduce: the output folder {out} is not writable")
     start = time.perf_counter()
     steps = _Steps(13, progress)
     definition = load_model(model)

@@ -115,8 +115,13 @@ def _named_modes(modes):
 def run_case(structure, modes, case, intensity, filter_order=4):
     """Evaluate one case (banded MSE + open-loop covariance); a JSON-ready dict."""
     from cemsim.openloop import _los_rms
-    from cemsim.plant.build import (DEFAULT_DAMPING, build_plant, damped_modal_data, inherent_damped_overrides,
-                                    track_modes)
+    from cemsim.plant.build import (
+        DEFAULT_DAMPING,
+        build_plant,
+        damped_modal_data,
+        inherent_damped_overrides,
+        track_modes,
+    )
 
     freq, zeta, phi = damped_modal_data(structure, case.layout, case.properties)
     tracked = track_modes(structure, phi, modes)

@@ -10,7 +10,6 @@ from cemsim.control import (
     WeightError,
     check_weight,
     closed_loop,
-    design_h2,
     h2_cost,
     h2_synthesis,
     load_h2_spec,

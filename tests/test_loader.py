@@ -330,6 +330,40 @@ BAD_INPUTS = {
         "truss[0].section[0].batten.frames",
     ),
     "bad cells": (_set(("truss", 0, "cells"), [0, 1]), "truss[0].cells"),
+    # [extras] tables the later stages read
+    "reference mode at 0 Hz": (
+        _set(("extras", "reference_modes"), [{"index": 7, "description": "First Torsion", "freq_hz": 0.0}]),
+        "extras.reference_modes[0].freq_hz",
+    ),
+    "reference mode frequency a string": (
+        _set(("extras", "reference_modes"), [{"index": 7, "description": "First Torsion", "freq_hz": "x"}]),
+        "extras.reference_modes[0].freq_hz",
+    ),
+    "reference mode listed twice": (
+        _set(("extras", "reference_modes"), [{"index": 7, "description": "a", "freq_hz": 1.7},
+                                             {"index": 7, "description": "b", "freq_hz": 2.4}]),
+        "extras.reference_modes[1].index",
+    ),
+    "unknown key in a reference mode": (
+        _set(("extras", "reference_modes"), [{"index": 7, "description": "a", "freq_hz": 1.7, "bogus": 1}]),
+        "extras.reference_modes[0].bogus",
+    ),
+    "identified damping above 100 %": (
+        _set(("extras", "reference_modes"), [{"index": 7, "description": "a", "freq_hz": 1.7, "id_damping_pct": 500}]),
+        "extras.reference_modes[0].id_damping_pct",
+    ),
+    "energy target in an unknown group": (
+        _set(("extras", "energy_targets"), [{"mode": 10, "group": "Nope", "percent": 62.0}]),
+        "extras.energy_targets[0].group",
+    ),
+    "negative energy share": (
+        _set(("extras", "energy_targets"), [{"mode": 10, "group": "Longerons", "percent": -62.0}]),
+        "extras.energy_targets[0].percent",
+    ),
+    "LOS ratio target of an unknown output": (
+        _set(("extras", "los_ratio_targets"), [{"output": "oss3y", "reference": "oss1x", "ratio": 0.4}]),
+        "extras.los_ratio_targets[0].output",
+    ),
 }
 
 

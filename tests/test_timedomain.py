@@ -326,3 +326,25 @@ def test_simulate_cli_runs_a_saved_controller(tmp_path, a14, capsys):
 def test_simulate_cli_bad_input_exits_2(argv, words, capsys):
     code, out, err = run_cli(argv, capsys)
     assert code == 2 and words in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("options, words", [
+    (["--duration", "1e-6"], "too short"),
+    (["--duration", "1e12"], "longer than the 3600 s"),
+    (["--test", "cpot", "--duration", "1"], "a CPOT growth measurement needs at least 20 s"),
+    (["--seed", "-1"], "seed must be an integer >= 0"),
+])
+def test_simulate_cli_record_lengths_and_seed(tmp_path, a14, options, words, capsys):
+    from cemsim.control.saved import save_controller
+
+    path = tmp_path / "a14.npz"
+    save_controller(a14, path)
+    code, _, err = run_cli(["simulate", str(path), *options], capsys)
+    assert code == 2 and words in err and "Traceback" not in err and "Warning" not in err
+
+
+def test_an_empty_npz_file_is_named(tmp_path, capsys):
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    code, _, err = run_cli(["simulate", str(empty)], capsys)
+    assert code == 2 and "empty.npz: not a readable .npz file" in err

@@ -96,7 +96,7 @@ def load_controller(path):
         raise ModelFileError(path, None, "no such file")
     try:
         npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
         raise ModelFileError(path, None, f"not a readable .npz file ({exc})") from None
     with npz:
         version = _array(npz, path, "cemsim_controller", 0)

@@ -6,7 +6,8 @@ import math
 from pathlib import Path
 
 from cemsim.errors import ModelFileError
-from cemsim.structure.schema import models_dir, tomllib
+from cemsim.structure.schema import models_dir
+from cemsim.tomlio import read_toml
 
 __all__ = ["CONTROLLER_DIR", "controller_path", "number", "read_controller", "unknown_keys"]
 
@@ -27,10 +28,7 @@ def controller_path(name_or_path):
 def read_controller(name_or_path):
     """(file name, parsed TOML) of a controller file."""
     path = controller_path(name_or_path)
-    try:
-        return str(path), tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(path, None, f"not valid TOML: {exc}") from None
+    return str(path), read_toml(path)
 
 
 def unknown_keys(table, allowed, file, prefix):

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from cemsim.errors import ModelFileError
-from cemsim.structure.schema import _data_dir, tomllib
+from cemsim.structure.schema import _data_dir
+from cemsim.tomlio import read_toml
 
 __all__ = ["Band", "BandTable", "DamperLayout", "dampers_dir", "load_bands", "load_layout", "list_layouts",
            "KIP_PER_IN"]
@@ -28,13 +29,7 @@ def dampers_dir():
 
 
 def _read(path):
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ModelFileError(path, None, f"cannot read: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(path, None, f"invalid TOML: {exc}") from None
+    return read_toml(path)
 
 
 def _check_keys(path, key, table, allowed, required=()):

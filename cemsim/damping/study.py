@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.optimize as so
 
-from cemsim.damping.data import dampers_dir, load_bands, load_layout, tomllib
+from cemsim.damping.data import dampers_dir, load_bands, load_layout
 from cemsim.damping.mse import BandProperties, DesignProperties, banded_mse
 from cemsim.modal import mac, solve_modes
+from cemsim.tomlio import read_toml
 
 __all__ = ["DEFAULT_INHERENT_PCT", "mse_study", "report_damping"]
 
@@ -24,7 +25,7 @@ DEFAULT_INHERENT_PCT = 0.1
 
 def report_damping(properties):
     """The report's table of added damping for these properties: (source, freq_hz list, pct list)."""
-    raw = tomllib.loads((dampers_dir() / "reference.toml").read_text(encoding="utf-8"))
+    raw = read_toml(dampers_dir() / "reference.toml")
     table = raw["table_4_13"] if properties == "measured" else raw["table_4_11"]
     return table["source"], table["freq_hz"], table["added_damping_pct"]
 

@@ -190,7 +190,7 @@ def build_plant(structure, freq_hz, zeta, phi, *, keep_modes=None, gimbal=True, 
     numbers = [st.index for st in definition.thrusters]
     gain, sigma = thruster_gains_si()
     if numbers != list(range(1, gain.size + 1)):
-        raise CemsimError(f"model {structure.name!r}: the plant needs the {gain.size} thrusters of Table 2.2 numbered "
+        raise CemsimError(f"{definition.source_path}: the plant needs the {gain.size} thrusters of Table 2.2 numbered "
                           f"1-{gain.size} (their gains and break frequencies); the model has thrusters {numbers}")
     h, _, _ = _station_rows(structure, definition.thrusters, phi_k, rotation_method)
     n = keep.size

@@ -27,12 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from cemsim.errors import ModelFileError
+from cemsim.tomlio import read_toml
 from cemsim.units import UnitSystem
-
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 __all__ = [
     "CableDef", "GroundSpringDef", "MemberDef", "ModelDefinition", "ParameterDef", "PayloadDef",
@@ -344,7 +340,8 @@ def resolve_model_path(name_or_path=None):
     candidate = Path(name_or_path)
     if candidate.suffix == ".toml" or candidate.exists():
         if not candidate.is_file():
-            raise ModelFileError(candidate, None, "no such model file")
+            raise ModelFileError(candidate, None, "is a folder, not a model file" if candidate.is_dir()
+                                 else "no such model file")
         return candidate
     path = models_dir() / f"{name_or_path}.toml"
     if not path.is_file():
@@ -363,13 +360,7 @@ def load_model(name_or_path=None):
         to unknown nodes; the message names the file and the key.
     """
     path = resolve_model_path(name_or_path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ModelFileError(path, None, f"cannot read: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(path, None, f"invalid TOML: {exc}") from None
-    return model_from_dict(raw, str(path))
+    return model_from_dict(read_toml(path), str(path))
 
 
 def model_from_dict(raw, file="<dict>"):
@@ -470,6 +461,9 @@ def model_from_dict(raw, file="<dict>"):
 
     if not builder.names:
         raise ModelFileError(file, None, "the model has no nodes")
+    from cemsim.structure.extras import check_extras
+
+    check_extras(file, extras, {m.group for m in builder.members})
     return ModelDefinition(
         name=name, description=description, source_path=str(file), units=ctx.units, gravity=gravity,
         node_names=tuple(builder.names), node_xyz=np.array(builder.xyz, float).reshape(-1, 3),

@@ -51,6 +51,22 @@ def _positive(name, value):
     return float(value)
 
 
+#: Longest record of a time-domain test (s): an hour at 350 Hz, 1.26 million samples per signal (the report's
+#: longest record is the 600 s FRF test).
+MAX_RECORD_S = 3600.0
+
+
+def _record_length(name, value, minimum_s, why):
+    """A record length (s) within [minimum_s, MAX_RECORD_S]; ``why`` says what needs the minimum."""
+    value = _positive(name, value)
+    if value < minimum_s:
+        raise CemsimError(f"{name} = {value:g} s is too short: {why} needs at least {minimum_s:g} s")
+    if value > MAX_RECORD_S:
+        raise CemsimError(f"{name} = {value:g} s is longer than the {MAX_RECORD_S:g} s a test records "
+                          f"({MAX_RECORD_S * 350:.3g} samples per signal at 350 Hz)")
+    return value
+
+
 def _disturbance(n, dt, intensity, band_hz, order, rng, n_inputs=8):
     """Band-limited Gaussian commands (n, 8), V: discrete white noise of covariance W/dt through the discrete
     Butterworth band-pass of :func:`cemsim.analysis.band_limited_noise_filter` (the continuous intensity W)."""
@@ -131,9 +147,11 @@ def random_test(plant, controller, intensity, *, duration_s=120.0, settle_s=20.0
     """
     from cemsim.analysis import covariance_rms
 
-    duration_s, intensity = _positive("duration_s", duration_s), _positive("intensity", intensity)
-    if not (math.isfinite(settle_s) and settle_s >= 0):
-        raise CemsimError(f"settle_s must be >= 0, got {settle_s!r}")
+    duration_s = _record_length("duration_s", duration_s, 1.0, "an RMS of the 1-10 Hz random response (a "
+                                                        "period of its lowest frequency)")
+    intensity = _positive("intensity", intensity)
+    if not (math.isfinite(settle_s) and 0 <= settle_s <= MAX_RECORD_S):
+        raise CemsimError(f"settle_s must be in [0, {MAX_RECORD_S:g}] s, got {settle_s!r}")
     loop = digital_loop(plant, controller, outputs=LOS, gain=gain, delay=delay)
     if not loop.is_stable():
         raise CemsimError(f"the closed loop of {controller.name} at gain {gain} is unstable: no random test")
@@ -206,7 +224,8 @@ def dwell_test(plant, controller, frequencies_hz, *, amplitude_volts=1.0, t_exci
         closure; ``rms_open_loop_arcsec``: the same after-closure window with the loop left open.
     """
     freqs = tuple(_positive("frequency", f) for f in np.atleast_1d(frequencies_hz))
-    amplitude_volts, duration_s = _positive("amplitude_volts", amplitude_volts), _positive("duration_s", duration_s)
+    amplitude_volts = _positive("amplitude_volts", amplitude_volts)
+    duration_s = _record_length("duration_s", duration_s, 0.0, "")
     if not (0 <= t_excite_s <= t_close_s < duration_s):
         raise CemsimError(f"need 0 <= t_excite_s ({t_excite_s}) <= t_close_s ({t_close_s}) < duration_s "
                           f"({duration_s})")
@@ -323,7 +342,7 @@ def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gai
     from cemsim.timedomain.era import era_modes
 
     freqs = tuple(_positive("frequency", f) for f in np.atleast_1d(frequencies_hz))
-    duration_s, t_excite_s = _positive("duration_s", duration_s), _positive("t_excite_s", t_excite_s)
+    duration_s, t_excite_s = _record_length("duration_s", duration_s, 0.0, ""), _positive("t_excite_s", t_excite_s)
     if int(decimate) < 1:
         raise CemsimError(f"decimate must be a positive integer, got {decimate!r}")
     meas = list(controller.discrete.input_labels)
@@ -394,7 +413,7 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     """
     from cemsim.timedomain.era import era_modes, frf_markov, h1_frf
 
-    duration_s = _positive("duration_s", duration_s)
+    duration_s = _record_length("duration_s", duration_s, 0.0, "")
     if nperseg % 2:
         raise CemsimError(f"nperseg must be even, got {nperseg}")
     meas = list(controller.discrete.input_labels)
@@ -440,7 +459,9 @@ def cpot_test(plant, controller, intensity, gains=None, *, duration_s=40.0, dela
     """
     from cemsim.control.evaluate import gain_limit
 
-    duration_s = _positive("duration_s", duration_s)
+    # the growth is the last quarter's RMS over the second quarter's: each quarter must hold several periods of
+    # the slowest mode a gain can destabilize (the roll mode, 0.36 Hz: report §3.3.4)
+    duration_s = _record_length("duration_s", duration_s, 20.0, "a CPOT growth measurement")
     gains = list(np.round(np.arange(1.0, 3.01, 0.1), 6)) if gains is None else [float(g) for g in gains]
     if not gains or any(not (math.isfinite(g) and g > 0) for g in gains):
         raise CemsimError(f"CPOT gains must be positive numbers, got {gains}")

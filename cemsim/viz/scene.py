@@ -50,6 +50,8 @@ _PALETTE = ((31, 119, 180), (174, 199, 232), (255, 127, 14), (255, 187, 120), (4
 _MODE_COLOURS = (0x1f77b4, 0xd62728, 0x2ca02c, 0xff7f0e, 0x9467bd, 0x8c564b, 0xe377c2, 0x17becf)
 
 SCENE_SUFFIXES = (".html", ".glb")
+#: Most frames per cycle of a mode-shape animation (each frame stores every drawn node)
+MAX_FRAMES = 720
 
 
 def _trimesh():
@@ -382,8 +384,8 @@ def mode_shape_frames(structure, modes, mode_number, *, scale=None, n_frames=24,
     """
     from cemsim.errors import CemsimError
 
-    if not (isinstance(n_frames, (int, np.integer)) and n_frames >= 4 and n_frames % 4 == 0):
-        raise CemsimError(f"n_frames must be a multiple of 4 (>= 4), got {n_frames!r}")
+    if not (isinstance(n_frames, (int, np.integer)) and 4 <= n_frames <= MAX_FRAMES and n_frames % 4 == 0):
+        raise CemsimError(f"n_frames must be a multiple of 4 from 4 to {MAX_FRAMES}, got {n_frames!r}")
     phi_nodes = _mode_shape(structure, modes, mode_number)
     _, segments = _drawn_members(structure, cables)
     nodes = _drawn_nodes(structure, segments)
@@ -391,6 +393,12 @@ def mode_shape_frames(structure, modes, mode_number, *, scale=None, n_frames=24,
         scale = auto_scale(structure, phi_nodes, nodes)
     elif not (np.isfinite(scale) and scale != 0):
         raise CemsimError(f"scale must be a finite non-zero number, got {scale!r}")
+    else:
+        size = float(np.ptp(structure.xyz[nodes], axis=0).max())
+        peak = abs(scale) * float(np.linalg.norm(phi_nodes[nodes], axis=1).max())
+        if peak > 10.0 * size:
+            raise CemsimError(f"scale {scale:g} draws mode {mode_number} {peak:.3g} m out, more than ten times the "
+                              f"model's size ({size:.3g} m): choose a smaller scale (or none: automatic)")
     quarter = n_frames // 4
     m = np.arange(-quarter, quarter + 1)
     levels = np.sin(0.5 * np.pi * m / quarter)
