@@ -10,6 +10,7 @@ from cemsim.control import (
     WeightError,
     check_weight,
     closed_loop,
+    design_h2,
     h2_cost,
     h2_synthesis,
     load_h2_spec,
@@ -138,6 +139,36 @@ def test_spec_file_rejects_unknown_key(tmp_path):
     bad.write_text(text)
     with pytest.raises(ModelFileError, match="weights.z_typo: unknown key"):
         load_h2_spec(bad)
+
+
+@pytest.mark.parametrize("old, new, key, words", [
+    ("w_u = 1.0 ", "w_u = 0.0 ", "weights.w_u", "every disturbance weight (w_u, w_xi) is zero"),
+    ("z_los = 350.0 ", "z_los = 0.0 ", "weights.z_los", "every performance weight (z_los, z_xi) is zero"),  # + z_xi
+    ("z_los = 350.0 ", "z_los = -350.0 ", "weights.z_los", "must be >= 0"),
+    ('"10.5 f2a"', '"-10.5 f2a"', "weights.w_y[0]", "finite number >= 0"),
+    ('"10.5 f2a"', '"nan f2a"', "weights.w_y[0]", "finite number >= 0"),
+    ("keep_modes = [1, 2, 3,", "keep_modes = [1, 1, 3,", "design_model.keep_modes", "lists a mode twice"),
+])
+def test_spec_file_rejects_non_physical_weights(tmp_path, old, new, key, words):
+    spec = load_h2_spec("h2-a1.4")
+    text = open(spec.file).read()
+    assert old in text
+    bad = tmp_path / "bad.toml"
+    text = text.replace(old, new, 1)
+    if "performance weight" in words:
+        text = text.replace("z_xi = [60, 60, 60, 0, 0, 0, 120, 0, 120]", "z_xi = 0.0")
+    bad.write_text(text)
+    with pytest.raises(ModelFileError) as info:
+        load_h2_spec(bad)
+    assert f"bad.toml: {key}: " in str(info.value) and words in str(info.value)
+
+
+def test_a_design_model_mode_beyond_the_structure_is_named(tmp_path, cem_modes):
+    spec = load_h2_spec("h2-a1.4")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(open(spec.file).read().replace("keep_modes = [1, 2, 3,", "keep_modes = [400, 2, 3,", 1))
+    with pytest.raises(ModelFileError, match=r"bad.toml: design_model.keep_modes: mode 400 is not among"):
+        design_h2(bad, cem_modes)
 
 
 def test_cem_a1_4_design_stabilizes_design_model(a14_controller):

@@ -388,13 +388,21 @@ class ControllerEvaluation:
                      "(calibrated, Table 3.1)")
         lines.append(f"{'output':<8} {'OL':>8} {'CL':>8} {'red.':>6}   {'rep meas OL':>12} {'meas CL':>8} "
                      f"{'pred CL':>8}")
+        def bounded(value, fmt, width):  # an unstable loop's RMS is unbounded (inf): say so, not "inf"
+            return format(value, fmt) if math.isfinite(value) else format("unbounded", f">{width}")
+
+        def red_pct(value):
+            return f"{100 * value:5.1f}%" if math.isfinite(value) else f"{'-':>6}"
+
         for k in KEYS:
-            lines.append(f"{k:<8} {self.open_loop_arcsec[k]:8.2f} {self.rms_arcsec[k]:8.2f} "
-                         f"{100 * self.reduction['per_output'][k]:5.1f}%   {rv(['measured_open_loop', k]):>12} "
+            lines.append(f"{k:<8} {self.open_loop_arcsec[k]:8.2f} {bounded(self.rms_arcsec[k], '8.2f', 8)} "
+                         f"{red_pct(self.reduction['per_output'][k])}   "
+                         f"{rv(['measured_open_loop', k]):>12} "
                          f"{rv(['measured_closed_loop', k]):>8} {rv(['predicted_closed_loop', k]):>8}")
         rr = ref.get("reductions") if ref else None
         red = (f"average reduction: x {100 * self.reduction['average_x']:.1f} %, "
-               f"y {100 * self.reduction['average_y']:.1f} %")
+               f"y {100 * self.reduction['average_y']:.1f} %" if math.isfinite(self.reduction["average_x"])
+               else "average reduction: none, the closed loop is unstable (unbounded RMS)")
         if rr:
             red += (f"   (report measured {100 * rr['measured']['average_x']:.1f} / "
                     f"{100 * rr['measured']['average_y']:.1f} %, predicted vs Table 3.1 "
@@ -415,7 +423,8 @@ class ControllerEvaluation:
         for j, v in enumerate(self.rms_volts):
             meas = ref.get("measured_volts") if ref else None
             pred = ref.get("predicted_volts") if ref else None
-            lines.append(f"{j + 1:<8} {v:8.4f} {meas[j] if meas else '-':>8} {pred[j] if pred else '-':>8}")
+            lines.append(f"{j + 1:<8} {bounded(v, '8.4f', 8)} {meas[j] if meas else '-':>8} "
+                         f"{pred[j] if pred else '-':>8}")
         lines.append("")
         lines.append(f"{'mode':<6} {'CL Hz':>7} {'CL zeta %':>9} {'T3.7 %':>7} {'share':>6}")
         for k, z in self.closed_loop_damping_pct.items():

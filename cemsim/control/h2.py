@@ -696,7 +696,10 @@ _number = number
 def _parse_entry(entry, filters, file, key):
     """A weight channel: a number, or a string "gain filter filter ..." (e.g. "10.5 f2a f1")."""
     if isinstance(entry, (int, float)) and not isinstance(entry, bool):
-        return (_number(entry, file, key), ())
+        gain = _number(entry, file, key)
+        if gain < 0:
+            raise ModelFileError(file, key, f"a weight's gain must be >= 0, got {entry!r}")
+        return (gain, ())
     if isinstance(entry, str):
         parts = entry.split()
         if not parts:
@@ -705,6 +708,8 @@ def _parse_entry(entry, filters, file, key):
             gain = float(parts[0])
         except ValueError:
             raise ModelFileError(file, key, f"a weight entry starts with its gain, got {entry!r}") from None
+        if not (math.isfinite(gain) and gain >= 0):
+            raise ModelFileError(file, key, f"a weight's gain must be a finite number >= 0, got {parts[0]!r}")
         for f in parts[1:]:
             if f not in filters:
                 raise ModelFileError(file, key, f"unknown filter {f!r} (defined: {', '.join(sorted(filters))})")
@@ -732,6 +737,8 @@ def load_h2_spec(name_or_path):
     keep = dm.get("keep_modes", list(range(1, 10)))
     if not (isinstance(keep, list) and keep and all(isinstance(k, int) and k >= 1 for k in keep)):
         raise ModelFileError(file, "design_model.keep_modes", f"must be a list of mode numbers >= 1, got {keep!r}")
+    if len(set(keep)) != len(keep):
+        raise ModelFileError(file, "design_model.keep_modes", f"lists a mode twice: {keep!r}")
     plant = dm.get("plant", "undamped")
     if plant not in ("undamped", "damped"):
         raise ModelFileError(file, "design_model.plant", f"'undamped' or 'damped', got {plant!r}")
@@ -800,6 +807,16 @@ def load_h2_spec(name_or_path):
             weights[k] = [_parse_entry(e, filters, file, f"weights.{k}[{i}]") for i, e in enumerate(v)]
         else:
             weights[k] = _parse_entry(v, filters, file, f"weights.{k}")
+
+    def gains(group):
+        return [g for g, _ in (weights[group] if isinstance(weights[group], list) else [weights[group]])]
+
+    if not any(g > 0 for group in ("w_u", "w_xi") for g in gains(group)):
+        raise ModelFileError(file, "weights.w_u", "every disturbance weight (w_u, w_xi) is zero: the H2 problem has "
+                             "nothing to reject and its controller is zero")
+    if not any(g > 0 for group in ("z_los", "z_xi") for g in gains(group)):
+        raise ModelFileError(file, "weights.z_los", "every performance weight (z_los, z_xi) is zero: the H2 problem "
+                             "has no criterion and its controller is zero")
     req = raw.get("requirements", {})
     _unknown(req, _REQUIREMENT_KEYS, file, "requirements.")
     rolloff_from = req.get("rolloff_from_hz")
@@ -895,6 +912,9 @@ def _design_plant(spec, modes):
         from cemsim.structure import build_structure
 
         modes = solve_modes(build_structure())
+    if max(spec.keep_modes) > len(modes.freq_hz):
+        raise ModelFileError(spec.file, "design_model.keep_modes", f"mode {max(spec.keep_modes)} is not among the "
+                             f"structure's {len(modes.freq_hz)} modes below 30 Hz")
     options = dict(keep_modes=list(spec.keep_modes), modal_outputs=True, dynamics=False)
     if spec.plant == "damped":
         return damped_plant(modes.structure, spec.layout, identified=spec.identified, undamped_modes=modes, **options)
