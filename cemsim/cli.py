@@ -628,8 +628,13 @@ def _design(args):
     if args.max_evaluations < 8:
         raise CemsimError(f"--max-evaluations must be at least 8, got {args.max_evaluations}")
     if args.save_spec:
+        if Path(args.save_spec).suffix != ".toml":
+            raise CemsimError(f"--save-spec writes a TOML specification: give a .toml path, not {args.save_spec}")
         _check_writable(args.save_spec)
     if args.save:
+        if Path(args.save).suffix != ".npz":
+            raise CemsimError(f"--save writes the controller as .npz (simulate and record read it): give a .npz "
+                              f"path, not {args.save}")
         _check_writable(args.save)
     structure = build_structure(args.model)
     modes = solve_modes(structure)

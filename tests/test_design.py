@@ -178,6 +178,8 @@ def test_design_cli_bad_input(tmp_path, capsys):
     bad.write_text("[controller]\nbogus = 1\n")
     assert main(["design", str(bad)]) == 2
     assert "controller.bogus: unknown key" in capsys.readouterr().err
+    assert main(["design", "h2-a1.4", "--save", str(tmp_path / "a14.txt")]) == 2  # simulate reads .npz only
+    assert "give a .npz path" in capsys.readouterr().err
 
 
 def test_design_cli_json_and_save(tmp_path, capsys):

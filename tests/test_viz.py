@@ -144,6 +144,10 @@ def test_bad_mode_numbers_and_frame_counts_are_clear_errors(free_truss, free_tru
         scene.mode_shape_frames(free_truss, free_truss_modes, len(free_truss_modes) + 1)
     with pytest.raises(CemsimError, match="multiple of 4"):
         scene.mode_shape_frames(free_truss, free_truss_modes, 7, n_frames=6)
+    with pytest.raises(CemsimError, match=f"from 4 to {scene.MAX_FRAMES}"):
+        scene.mode_shape_frames(free_truss, free_truss_modes, 7, n_frames=1_000_000)
+    with pytest.raises(CemsimError, match="more than ten times the model's size"):  # float32 would overflow
+        scene.mode_shape_frames(free_truss, free_truss_modes, 7, scale=1e300)
     with pytest.raises(CemsimError, match=r"\.html"):
         scene.mode_shape_html(free_truss, free_truss_modes, [7], tmp_path / "x.htm")
 

@@ -431,6 +431,12 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
             magnification = 0.05 * extent / peak if peak > 0 else 1.0
         elif not (np.isfinite(magnification) and magnification > 0):
             raise CemsimError(f"magnification must be a positive number, got {magnification!r}")
+        else:
+            peak = magnification * float(np.linalg.norm(disp[:, drawn], axis=2).max())
+            extent = float(np.ptp(structure.xyz[drawn], axis=0).max())
+            if not peak <= 10.0 * extent:  # (also catches an overflow to inf)
+                raise CemsimError(f"magnification {magnification:g} moves the truss {peak:.3g} m, more than ten "
+                                  f"times its size ({extent:.3g} m): choose a smaller one (or none: automatic)")
         sink.register(SCENE_TOPIC, SCENE_SCHEMA, scene_schema(), "m")
         for k, i in enumerate(picks):
             sink.write(SCENE_TOPIC, ns[i], scene_message(parts, structure.xyz + magnification * disp[k], ns[i],
