@@ -330,6 +330,8 @@ BAD_INPUTS = {
         "truss[0].section[0].batten.frames",
     ),
     "bad cells": (_set(("truss", 0, "cells"), [0, 1]), "truss[0].cells"),
+    "payload inertia no rigid body has": (_set(("payload", 0, "inertia"), [1.0, 1.0, 1e6]), "payload[0].inertia"),
+    "units length not a string": (_set(("model", "units", "length"), 3), "model.units.length"),
     # [extras] tables the later stages read
     "reference mode at 0 Hz": (
         _set(("extras", "reference_modes"), [{"index": 7, "description": "First Torsion", "freq_hz": 0.0}]),
@@ -375,7 +377,7 @@ def test_bad_input_is_rejected_naming_the_key(case):
     with pytest.raises(ModelFileError) as info:
         model_from_dict(raw, file=FILE)
     message = str(info.value)
-    assert message.startswith(f"{FILE}: "), message
+    assert message.startswith(f"{FILE}: ") and message.count(FILE) == 1, message
     assert key in message, message
     assert info.value.file == FILE
 

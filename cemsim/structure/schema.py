@@ -375,6 +375,8 @@ def model_from_dict(raw, file="<dict>"):
         try:
             ctx.units = UnitSystem(units_r.str("length", "m"), units_r.str("force", "N"),
                                    units_r.str("mass", "kg"))
+        except ModelFileError:
+            raise
         except ValueError as exc:
             units_r.fail(None, str(exc))
         units_r.done()
@@ -768,8 +770,12 @@ class _Builder:
             inertia[0, 1] = inertia[1, 0] = iv[3]
             inertia[1, 2] = inertia[2, 1] = iv[4]
             inertia[0, 2] = inertia[2, 0] = iv[5]
-        if np.any(np.linalg.eigvalsh(inertia) <= 0):
+        principal = np.linalg.eigvalsh(inertia)
+        if np.any(principal <= 0):
             r.fail("inertia", "must be positive definite")
+        if principal[2] > (principal[0] + principal[1]) * (1 + 1e-9):  # a rigid body's principal moments
+            r.fail("inertia", f"principal moments {', '.join(f'{x:.4g}' for x in principal)} (SI) break the "
+                              "triangle inequality I3 <= I1 + I2 of a rigid body")
         if r.has("cg") and r.has("cg_offset"):
             r.fail("cg", "give cg or cg_offset, not both")
         if r.has("cg"):
