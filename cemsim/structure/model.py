@@ -291,7 +291,10 @@ def build_structure(model=None, member_stiffness=None, cross_check=True):
                              "not supported (set gravity = 0 for a free structure)")
     layout, reference_length = build_layout(definition)
     system = ExudynSystem(layout, definition.node_xyz, reference_length, definition.gravity)
-    state = system.solve_static()
+    try:
+        state = system.solve_static()
+    except StructureError as exc:
+        raise StructureError(f"{definition.source_path}: {exc}") from None
     K_exudyn = None
     if cross_check:
         K_exudyn = system.stiffness_matrix(state.payload_rotation)
