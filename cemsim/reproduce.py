@@ -513,7 +513,9 @@ def _whatif_section(structure, modes, intensity):
     lines = ["", "## 11. Damper what-if: what each damper group of phase2_60 buys (beyond the report)", "",
              "Banded MSE with the measured properties (Table 4.12) for the whole layout and for the layout without "
              "each of its groups (Table 4.9) in turn; open-loop RMS LOS reduction from the undamped plant for the "
-             "1-10 Hz thruster disturbance (`cemsim whatif groups`; `--workers N` runs it on a dask cluster).", "",
+             "1-10 Hz thruster disturbance, both on Table 2.1's identified values (the damped modes take the "
+             "identified inherent damping plus their MSE added damping; `cemsim whatif groups`; `--workers N` runs "
+             "it on a dask cluster).", "",
              "| case | dampers | " + " | ".join(f"mode {m} %" for m in DOMINANT) + " | LOS red. x / y % |",
              "|---|---|" + "---|" * len(DOMINANT) + "---|"]
     for c in result.cases:

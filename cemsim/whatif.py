@@ -124,13 +124,13 @@ def run_case(structure, modes, case, intensity, filter_order=4):
     )
 
     freq, zeta, phi = damped_modal_data(structure, case.layout, case.properties)
-    tracked = track_modes(structure, phi, modes)
+    tracked, tracking_mac = track_modes(structure, phi, modes, return_mac=True)
     named = _named_modes(modes)
     mse_added = zeta - DEFAULT_DAMPING  # damped_modal_data: zeta = 0.1 % + MSE
     added = {str(named[int(i)]): 100.0 * float(mse_added[j]) for j, i in enumerate(tracked)
              if named.get(int(i)) in DOMINANT}
     # on the undamped reference's basis (Table 2.1 identified, open_loop_rms): inherent + added damping
-    overrides = inherent_damped_overrides(structure, freq, mse_added, phi, modes, tracked=tracked)
+    overrides = inherent_damped_overrides(structure, freq, mse_added, phi, modes, tracked=(tracked, tracking_mac))
     plant = build_plant(structure, freq, zeta, phi, overrides={o["mode"]: (o["freq_hz"], o["zeta"]) for o in overrides},
                         source=f"what-if {case.label}")
     rms = _los_rms(plant, intensity, filter_order)

@@ -117,3 +117,34 @@ def test_damped_plant_takes_one_basis():
         from cemsim.plant import damped_plant
 
         damped_plant(build_structure(), "phase2_60", identified=True, inherent=True)
+
+
+def test_phase2_60_damped_modes_take_inherent_plus_added_damping_at_corrected_frequencies():
+    # On the real layout: each damped mode tracked to a Table 2.1 mode carries that mode's identified damping
+    # plus its own MSE added damping, at its damped FEM frequency times the mode's identified/FEM ratio.
+    from cemsim.modal import solve_modes
+    from cemsim.plant import DEFAULT_DAMPING, damped_modal_data, damped_plant, identified_overrides
+    from cemsim.plant.build import track_modes
+
+    structure = build_structure()
+    modes = solve_modes(structure)
+    freq, zeta, phi = damped_modal_data(structure, "phase2_60")
+    tracked, value = track_modes(structure, phi, modes, return_mac=True)
+    undamped = {o["mode"]: o for o in identified_overrides(modes)}
+    plant = damped_plant(structure, "phase2_60", inherent=True, undamped_modes=modes)
+    got = {o["mode"]: o for o in plant.overrides}
+    seen = set()
+    for r in range(len(freq)):
+        o = undamped.get(int(tracked[r]) + 1)
+        if o is None or value[r] < 0.6:
+            assert r + 1 not in got
+            continue
+        seen.add(o["report_mode"])
+        k = list(plant.mode_numbers).index(r + 1)
+        # (two banded MSE solves: the eigensolver's round-off, ~1e-10)
+        assert plant.zeta[k] == pytest.approx(o["zeta"] + zeta[r] - DEFAULT_DAMPING, rel=1e-6), o["report_mode"]
+        assert plant.freq_hz[k] == pytest.approx(freq[r] * o["freq_hz"] / o["fem_freq_hz"], rel=1e-6)
+    assert seen == set(range(1, 12)) | {20, 21, 22, 23}  # every Table 2.1 mode is tracked (MAC >= 0.6)
+    # rigid-body modes keep Table 2.1's 2.4-5.9 % (the dampers add almost nothing to them)
+    for r in range(6):
+        assert plant.zeta[list(plant.mode_numbers).index(r + 1)] > 0.02

@@ -225,6 +225,21 @@ def test_mcap_round_trip_equals_the_written_arrays(cem_structure, cem_modes, tmp
     assert n_segments == sum(m.kind != "cable" for m in cem_structure.definition.members)
 
 
+def test_an_absurd_magnification_is_refused_before_anything_is_written(cem_structure, cem_modes, tmp_path):
+    from cemsim.errors import CemsimError
+
+    sink = recording.MemorySink()
+    with pytest.raises(CemsimError, match="more than ten times its size"):
+        recording.record(_history(cem_structure, cem_modes, n=30), sink, cem_structure, cem_modes,
+                         magnification=1e300)
+    assert not sink.messages  # nothing half-written
+    path = tmp_path / "run.mcap"
+    with pytest.raises(CemsimError, match="more than ten times its size"):
+        recording.write_mcap(path, _history(cem_structure, cem_modes, n=30), cem_structure, cem_modes,
+                             magnification=1e300)
+    assert not path.exists()
+
+
 def test_schemas_validate_the_messages(cem_structure, cem_modes):
     sink = recording.MemorySink()
     recording.record(_history(cem_structure, cem_modes, n=30), sink, cem_structure, cem_modes, scene_rate_hz=35.0)

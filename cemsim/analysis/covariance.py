@@ -137,6 +137,9 @@ def white_noise(n_samples, noise_intensity, n_inputs=None, *, rng=None):
     W = np.asarray(noise_intensity, dtype=float)
     n = n_inputs if n_inputs is not None else (W.shape[0] if W.ndim else 1)
     W = _intensity_matrix(W, n)
+    if isinstance(rng, bool) or (isinstance(rng, (int, np.integer)) and rng < 0) or not (
+            rng is None or isinstance(rng, (int, np.integer, np.random.Generator))):
+        raise AnalysisError(f"white_noise: the seed must be None, an integer >= 0 or a numpy Generator, got {rng!r}")
     rng = np.random.default_rng(rng)
     factor = np.linalg.cholesky(W + 1e-300 * np.eye(n)) if np.any(W) else np.zeros((n, n))
     return rng.standard_normal((int(n_samples), n)) @ factor.T

@@ -312,16 +312,25 @@ def damped_modal_data(structure, layout="phase2_60", properties="measured", base
     return result.freq_hz, base_damping + result.added_damping_pct / 100.0, phi
 
 
-def track_modes(structure, phi, reference):
+def track_modes(structure, phi, reference, return_mac=False):
     """For each column of ``phi`` (modes of a variant of ``structure``) the 0-based index of the reference mode
-    (:class:`~cemsim.modal.Modes` of ``structure``) it tracks: a one-to-one MAC assignment (mass-weighted)."""
+    (:class:`~cemsim.modal.Modes` of ``structure``) it tracks: a one-to-one MAC assignment (mass-weighted).
+    With ``return_mac``, also the MAC of each assigned pair (0 where a column got no reference mode)."""
     from cemsim.modal import mac
 
     m = mac(phi, reference.phi, structure.M)
     rows, cols = so.linear_sum_assignment(-m)
     out = np.full(phi.shape[1], -1, int)
     out[rows] = cols
-    return out
+    if not return_mac:
+        return out
+    value = np.zeros(phi.shape[1])
+    value[rows] = m[rows, cols]
+    return out, value
+
+
+#: Least MAC with which a damped mode counts as its undamped mode's (and takes its identified values)
+MIN_TRACKING_MAC = 0.6
 
 
 #: Table 2.3 elastic mode -> Table 2.1 mode, inferred from the frequencies (the report pairs them nowhere):
@@ -387,24 +396,27 @@ def inherent_damped_overrides(structure, freq_hz, added, phi, undamped_modes=Non
     """The damped model on the undamped identified plant's basis: the report's "total predicted damping is the
     sum of the structure inherent damping and the added damping from the damping treatment" (§4.3.4).
 
-    Each damped mode is tracked to an undamped mode by MAC (``tracked``: :func:`track_modes`, computed when not
-    given). A damped mode whose undamped mode has a Table 2.1 identified value takes zeta = the identified
-    (inherent) damping + ``added`` (its MSE added damping, a ratio) and the frequency ``freq_hz`` times the
-    undamped mode's identified-to-FEM ratio (the test-to-model correction of :func:`identified_overrides`).
-    The other modes keep their MSE values. This is the damped counterpart of ``plant_from_modes(modes,
-    identified=True)`` for any layout and damper properties (what-if studies), where Table 2.3, identified on the
-    phase2_60 article, does not apply; a layout without dampers gives the undamped identified plant.
+    Each damped mode is tracked to an undamped mode by MAC (:func:`track_modes`). A damped mode whose undamped
+    mode has a Table 2.1 identified value (matched by name) takes zeta = the identified (inherent) damping +
+    ``added`` (its MSE added damping, a ratio) and the frequency ``freq_hz`` times the undamped mode's
+    identified-to-FEM ratio (the test-to-model correction of :func:`identified_overrides`, assumed to carry over
+    to the damped structure as a factor). A mode tracked with a MAC below :data:`MIN_TRACKING_MAC`, and every
+    mode Table 2.1 does not list, keeps its MSE values. This is the damped counterpart of
+    ``plant_from_modes(modes, identified=True)`` for any layout and damper properties (what-if studies), where
+    Table 2.3, identified on the phase2_60 article, does not apply; a layout without dampers gives the undamped
+    identified plant. ``tracked``: (indices, MAC) of :func:`track_modes` with ``return_mac``, when known.
     """
     if undamped_modes is None:
         from cemsim.modal import solve_modes
 
         undamped_modes = solve_modes(structure)
-    tracked = track_modes(structure, phi, undamped_modes) if tracked is None else tracked
-    by_mode = {o["mode"]: o for o in identified_overrides(undamped_modes)}
+    tracked, mac_value = (track_modes(structure, phi, undamped_modes, return_mac=True) if tracked is None
+                          else tracked)
+    by_mode = {o["mode"]: o for o in identified_overrides(undamped_modes) if o["matched_by_name"]}
     out = []
     for r, u in enumerate(tracked):
         o = by_mode.get(int(u) + 1)
-        if o is None:
+        if o is None or mac_value[r] < MIN_TRACKING_MAC:
             continue
         out.append({"mode": r + 1, "report_mode": o["report_mode"],
                     "description": f"{o['description']} (Table 2.1 ID inherent + MSE added)",

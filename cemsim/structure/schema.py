@@ -827,7 +827,7 @@ class _Builder:
         mount = elevation
         if accelerometer:
             mount = r.number("mount_angle_deg", "dimensionless", elevation)
-            if abs(np.cos(np.radians(mount)) - np.cos(np.radians(elevation))) > 1e-2:
+            if not abs(mount) <= 90.0 or abs(abs(mount) - abs(elevation)) > 0.5:  # (up or down alike)
                 r.fail("mount_angle_deg", f"{mount:g} deg disagrees with the direction {list(direction)}, whose "
                                           f"angle from the horizontal plane is {elevation:.1f} deg")
         st = StationDef(index, self.names[idx], direction, mount, r.str("name", ""))

@@ -398,23 +398,13 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
     if t.ndim != 1 or t.size == 0:
         raise CemsimError("the run has no samples")
     ns = np.round(t * 1e9).astype(np.int64)
-    written = {}
     for topic, (names, values) in run.channels.items():
         if values.shape != (t.size, len(names)):
             raise CemsimError(f"{topic}: {values.shape} values for {t.size} samples of {len(names)} signals")
-        schema_name, units, description = TOPICS[topic]
-        sink.register(topic, schema_name, numeric_schema(schema_name, names, units, description), units)
-        rows = values.tolist()
-        times = t.tolist()
-        for k in range(t.size):
-            msg = {"time_s": times[k]}
-            msg.update(zip(names, rows[k]))
-            sink.write(topic, ns[k], msg)
-        written[topic] = {"messages": int(t.size), "units": units, "signals": list(names)}
-    info = {**run.info, **(metadata or {})}
     if not (np.isfinite(scene_rate_hz) and scene_rate_hz >= 0):
         raise CemsimError(f"scene_rate_hz must be a finite number >= 0, got {scene_rate_hz!r}")
-    if structure is not None and scene_rate_hz > 0:
+    scene = None
+    if structure is not None and scene_rate_hz > 0:  # checked and prepared before anything is written
         if run.xi is None:
             raise CemsimError("this run has no modal displacements: the truss scene needs random_test(..., "
                               "keep_history=True) (a fullsim result has none)")
@@ -425,18 +415,30 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
         disp = np.einsum("nam,km->kna", shapes, run.xi[picks])  # (frames, nodes, 3), m
         parts = _scene_parts(structure)
         drawn = np.unique(np.concatenate([p[1] for p in parts]))
+        peak = float(np.linalg.norm(disp[:, drawn], axis=2).max())
+        extent = float(np.ptp(structure.xyz[drawn], axis=0).max())
         if magnification is None:
-            peak = float(np.linalg.norm(disp[:, drawn], axis=2).max())
-            extent = float(np.ptp(structure.xyz[drawn], axis=0).max())
             magnification = 0.05 * extent / peak if peak > 0 else 1.0
         elif not (np.isfinite(magnification) and magnification > 0):
             raise CemsimError(f"magnification must be a positive number, got {magnification!r}")
-        else:
-            peak = magnification * float(np.linalg.norm(disp[:, drawn], axis=2).max())
-            extent = float(np.ptp(structure.xyz[drawn], axis=0).max())
-            if not peak <= 10.0 * extent:  # (also catches an overflow to inf)
-                raise CemsimError(f"magnification {magnification:g} moves the truss {peak:.3g} m, more than ten "
-                                  f"times its size ({extent:.3g} m): choose a smaller one (or none: automatic)")
+        elif not magnification * peak <= 10.0 * extent:  # (also catches an overflow to inf)
+            raise CemsimError(f"magnification {magnification:g} moves the truss {magnification * peak:.3g} m, more "
+                              f"than ten times its size ({extent:.3g} m): choose a smaller one (or none: automatic)")
+        scene = picks, disp, parts
+    written = {}
+    for topic, (names, values) in run.channels.items():
+        schema_name, units, description = TOPICS[topic]
+        sink.register(topic, schema_name, numeric_schema(schema_name, names, units, description), units)
+        rows = values.tolist()
+        times = t.tolist()
+        for k in range(t.size):
+            msg = {"time_s": times[k]}
+            msg.update(zip(names, rows[k]))
+            sink.write(topic, ns[k], msg)
+        written[topic] = {"messages": int(t.size), "units": units, "signals": list(names)}
+    info = {**run.info, **(metadata or {})}
+    if scene is not None:
+        picks, disp, parts = scene
         sink.register(SCENE_TOPIC, SCENE_SCHEMA, scene_schema(), "m")
         for k, i in enumerate(picks):
             sink.write(SCENE_TOPIC, ns[i], scene_message(parts, structure.xyz + magnification * disp[k], ns[i],
@@ -471,8 +473,11 @@ def write_mcap(path, result, structure=None, modes=None, **options):
         raise CemsimError(f"cannot write {path}: {exc}") from None
     try:
         written = record(result, sink, structure, modes, **options)
-    finally:
+    except BaseException:
         sink.close()
+        path.unlink(missing_ok=True)  # no half-written recording is left behind
+        raise
+    sink.close()
     return {"path": str(path), "bytes": path.stat().st_size, "topics": written}
 
 
