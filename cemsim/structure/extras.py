@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 
 from cemsim.errors import ModelFileError
+from cemsim.openloop import KEYS as LOS_KEYS
 
 __all__ = ["check_extras"]
 
-LOS_KEYS = ("oss1x", "oss1y", "oss2x", "oss2y", "oss4x", "oss4y")
 _MODE_KEYS = {"index", "description", "freq_hz", "tolerance_pct", "weight", "ordered", "id_freq_hz", "id_damping_pct",
               "source"}
 

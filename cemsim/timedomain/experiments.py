@@ -459,8 +459,8 @@ def cpot_test(plant, controller, intensity, gains=None, *, duration_s=40.0, dela
     """
     from cemsim.control.evaluate import gain_limit
 
-    # the growth is the last quarter's RMS over the second quarter's: each quarter must hold several periods of
-    # the slowest mode a gain can destabilize (the roll mode, 0.36 Hz: report §3.3.4)
+    # the growth is the last quarter's RMS over the second quarter's: at 20 s a quarter holds almost two periods
+    # of the slowest mode a gain destabilizes (the roll mode, 0.355 Hz, of the report's limit cycles, §3.3.4)
     duration_s = _record_length("duration_s", duration_s, 20.0, "a CPOT growth measurement")
     gains = list(np.round(np.arange(1.0, 3.01, 0.1), 6)) if gains is None else [float(g) for g in gains]
     if not gains or any(not (math.isfinite(g) and g > 0) for g in gains):
