@@ -458,12 +458,12 @@ def _plot(args):
 
 def _mse_modes(args):
     parts = []
-    for text in (args.groups or "").split(","):
-        text = text.strip()
-        if text:
-            if not text.isdigit() or int(text) < 1:
-                raise CemsimError(f"--groups takes system mode numbers separated by commas, not {args.groups!r}")
-            parts.append(int(text))
+    if args.groups is None:
+        return parts
+    for text in _comma_items(args.groups, "--groups", "system mode numbers", "10,11"):
+        if not text.isdigit() or int(text) < 1:
+            raise CemsimError(f"--groups takes system mode numbers separated by commas, not {args.groups!r}")
+        parts.append(int(text))
     return parts
 
 
@@ -810,9 +810,17 @@ def _simulate(args):
     return 0
 
 
+def _comma_items(text, option, what, example):
+    """The items of a comma-separated option value; an empty item (``7,,8``, ``""``) is an error naming it."""
+    items = [x.strip() for x in str(text).split(",")]
+    if not any(items) or not all(items):
+        raise CemsimError(f"{option} takes {what} separated by commas (e.g. {example}) with none empty, not {text!r}")
+    return items
+
+
 def _values(text, what):
     try:
-        values = [float(v) for v in text.split(",") if v.strip()]
+        values = [float(v) for v in _comma_items(text, "--values", "numbers", "70,75")]
     except ValueError:
         raise CemsimError(f"--values must be comma-separated numbers ({what}), not {text!r}") from None
     if not values or any(not (v == v and abs(v) != float("inf")) for v in values):
@@ -831,10 +839,10 @@ def _whatif(args):
         raise CemsimError("--values sets the temperatures or loss scales; the groups study has none")
     layout = load_layout(args.layout)  # a bad layout fails before the model is built
     if args.study == "temperature":
-        cases = whatif.temperature_cases(_values(args.values, "deg F") if args.values else
+        cases = whatif.temperature_cases(_values(args.values, "deg F") if args.values is not None else
                                          (70.0, 72.5, 75.0, 77.5, 79.5), layout)
     elif args.study == "loss":
-        scales = _values(args.values, "loss-factor scales") if args.values else (0.5, 1.0, 1.5, 2.0)
+        scales = _values(args.values, "loss-factor scales") if args.values is not None else (0.5, 1.0, 1.5, 2.0)
         cases = whatif.loss_factor_cases(scales, layout)
     else:
         cases = whatif.group_cases(layout)
@@ -862,9 +870,8 @@ def _sensitivity(args):
         _check_writable(args.plot)
     names = None
     if args.parameters is not None:
-        names = [n.strip() for n in args.parameters.split(",") if n.strip()]
-        if not names:
-            raise CemsimError(f"--parameters takes parameter names separated by commas, not {args.parameters!r}")
+        names = _comma_items(args.parameters, "--parameters", "parameter names",
+                             "node_mass,gimbal_mass")
     with _dask_client(args) as client:
         result = parameter_sensitivity(args.model, names, step=args.step, controller=args.controller, client=client,
                                        progress=not args.json)
@@ -889,7 +896,7 @@ def _sensitivity(args):
 
 def _mode_list(text):
     try:
-        numbers = [int(x) for x in text.split(",") if x.strip()]
+        numbers = [int(x) for x in _comma_items(text, "--modes", "mode numbers", "7,8,9")]
     except ValueError:
         raise CemsimError(f"--modes takes mode numbers separated by commas (e.g. 7,8,9), not {text!r}") from None
     if not numbers or min(numbers) < 1:

@@ -191,3 +191,12 @@ def test_design_cli_json_and_save(tmp_path, capsys):
     assert saved["A"].shape == (60, 60) and float(saved["dt"]) == pytest.approx(1 / 350, rel=1e-12, abs=0)
     assert list(saved["inputs"]) == [f"accel_{i}" for i in range(1, 9)]
     assert list(saved["outputs"]) == [f"thruster_{i}" for i in range(1, 9)]
+
+
+def test_a_plant_sampled_at_another_rate_than_the_controller_is_refused(a14_controller, cem_modes):
+    from cemsim.control.evaluate import evaluate_controller, evaluation_plant
+    from cemsim.errors import CemsimError
+
+    plant = evaluation_plant(cem_modes).with_options(sample_rate_hz=200.0)
+    with pytest.raises(CemsimError, match="runs at 350 Hz but the evaluation plant is sampled at 200 Hz"):
+        evaluate_controller(a14_controller, plant=plant, intensity=0.2)

@@ -233,6 +233,9 @@ def test_an_absurd_magnification_is_refused_before_anything_is_written(cem_struc
         recording.record(_history(cem_structure, cem_modes, n=30), sink, cem_structure, cem_modes,
                          magnification=1e300)
     assert not sink.messages  # nothing half-written
+    with pytest.raises(CemsimError, match="above the record's own rate 350 Hz"):  # it was clipped silently
+        recording.record(_history(cem_structure, cem_modes, n=30), sink, cem_structure, cem_modes,
+                         scene_rate_hz=1e6)
     path = tmp_path / "run.mcap"
     with pytest.raises(CemsimError, match="more than ten times its size"):
         recording.write_mcap(path, _history(cem_structure, cem_modes, n=30), cem_structure, cem_modes,
@@ -314,6 +317,8 @@ _run = run_cli
     (["view", "model", "--out", "{tmp}/model.html"], "writes a .glb"),
     (["view", "modes", "--modes", "7,x", "--out", "{tmp}/m.html"], "--modes takes mode numbers"),
     (["view", "modes", "--modes", "0", "--out", "{tmp}/m.html"], "--modes takes mode numbers >= 1"),
+    (["view", "modes", "--modes", "7,,8", "--out", "{tmp}/m.html"], "with none empty"),
+    (["view", "modes", "--frames", "1000000", "--out", "{tmp}/m.html"], "from 4 to 720"),
     (["view", "modes", "--frames", "6", "--out", "{tmp}/m.html"], "multiple of 4"),
     (["view", "modes", "--out", "{tmp}/missing/m.html"], "no writable folder"),
     (["record", "h2-a1.4", "--out", "{tmp}/run.txt"], "must end in .mcap"),

@@ -95,6 +95,8 @@ def test_bad_what_if_input():
     (["whatif", "loss", "--values", "abc"], "--values must be comma-separated numbers"),
     (["whatif", "loss", "--values", "nan"], "--values must be finite numbers"),
     (["whatif", "groups", "--values", "1"], "the groups study has none"),
+    (["whatif", "loss", "--values", "1,,2"], "with none empty"),
+    (["whatif", "temperature", "--values", ""], "with none empty"),
     (["whatif", "loss", "--workers", "-1"], "--workers must be >= 0"),
     (["whatif", "loss", "--workers", "2", "--scheduler", "tcp://x:1"], "not both"),
     (["whatif", "loss", "--layout", "nope"], "no damper layout of that name"),

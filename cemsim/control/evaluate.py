@@ -362,7 +362,8 @@ class ControllerEvaluation:
         lines.append(f"{'item':<36} {'cemsim':>22} {'report':>22}")
         lines.append(f"{'states':<36} {self.states:>22d} {rv(['states']):>22}")
         lines.append(f"{'controller open-loop stable':<36} {str(self.controller_stable):>22} {'True':>22}")
-        lines.append(f"{'closed loop stable (s / 350 Hz)':<36} "
+        hz = f"{self.settings.get('sample_rate_hz', 350.0):g} Hz"
+        lines.append(f"{'closed loop stable (s / ' + hz + ')':<36} "
                      f"{f'{self.closed_loop_stable} / {self.discrete_closed_loop_stable}':>22} {'True':>22}")
         for loc in ("input", "output"):
             m = self.margins[loc]
@@ -381,7 +382,7 @@ class ControllerEvaluation:
             lines.append(f"{'  beyond ' + format(self.rolloff['required_from_hz'], 'g') + ' Hz (relaxed, report)':<36} "
                          f"{self.rolloff['beyond_required_from_db']:>22.2f} {'>= 10':>22}")
         lines.append(f"{'pfreq +-15 % (report modes 1-11)':<36} {str(self.pfreq_ok):>22} {'True':>22}")
-        lines.append(f"{'CPOT gain limit (s / 350 Hz)':<36} "
+        lines.append(f"{'CPOT gain limit (s / ' + hz + ')':<36} "
                      f"{f'{self.cpot_limit:.3f} / {self.cpot_limit_discrete:.3f}':>22} {rv(['cpot_limit']):>22}")
         lines.append("")
         lines.append(f"RMS LOS (arc-sec), disturbance intensity {self.disturbance_intensity:.4g} "
@@ -669,6 +670,13 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
             modes = solve_modes(structure)
         structure = modes.structure if structure is None else structure
         plant = evaluation_plant(modes, getattr(controller, "plant", "undamped"), getattr(controller, "layout", None))
+        rate = float(getattr(controller, "sample_rate_hz", plant.sample_rate_hz))
+        if rate != plant.sample_rate_hz:  # the sampled loop and its delay at the controller's rate
+            plant = plant.with_options(sample_rate_hz=rate)
+    rate = float(getattr(controller, "sample_rate_hz", plant.sample_rate_hz))
+    if abs(rate - plant.sample_rate_hz) > 1e-9 * rate:
+        raise CemsimError(f"controller {controller.name} runs at {rate:g} Hz but the evaluation plant is sampled at "
+                          f"{plant.sample_rate_hz:g} Hz")
     if intensity is None:
         from cemsim.openloop import open_loop_rms
 
@@ -824,7 +832,9 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
                          "actuator/sensor dynamics, 1-sample Pade delay",
                 "open_loop": ("undamped open loop (the reductions' reference, as the report's)" if given_intensity
                               is None else "open loop of the evaluation plant (intensity given)"),
-                "loop": "continuous s-domain loop with the continuous controller; 350 Hz ZOH/Tustin loop as check",
+                "loop": f"continuous s-domain loop with the continuous controller; {rate:g} Hz ZOH/"
+                        f"{str(getattr(controller, 'method', 'tustin')).capitalize()} loop as check",
+                "sample_rate_hz": rate,
                 "margin_band_hz": [0.01, bandwidth_hz], "rolloff_band_hz": list(rolloff_band_hz),
                 "pfreq_modes": list(pfreq_modes), "pfreq_factors": [float(x) for x in mfs.factors],
                 "disturbance": "1-10 Hz Butterworth order 4 on each thruster"}

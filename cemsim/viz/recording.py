@@ -410,6 +410,9 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
                               "keep_history=True) (a fullsim result has none)")
         shapes = _node_shapes(structure, modes, run.mode_numbers, mode_shapes)
         dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0 / scene_rate_hz
+        if scene_rate_hz > 1.0 / dt * (1 + 1e-9):
+            raise CemsimError(f"scene_rate_hz {scene_rate_hz:g} is above the record's own rate {1.0 / dt:g} Hz: the "
+                              "truss can be drawn at most once per sample")
         picks = np.unique(np.round(np.arange(0.0, t[-1] - t[0] + 0.5 * dt, 1.0 / scene_rate_hz) / dt).astype(int))
         picks = picks[picks < t.size]
         disp = np.einsum("nam,km->kna", shapes, run.xi[picks])  # (frames, nodes, 3), m
