@@ -44,8 +44,8 @@ def h2_norm(sys, *, rtol=1e-6):
     Returns
     -------
     float
-        ||G||_2 (units of output per unit input per sqrt(Hz-like unit); for a continuous system the RMS response
-        to unit-intensity white noise on every input, summed over outputs). ``inf`` for a continuous system
+        ||G||_2 (units of output per unit input per sqrt(Hz-like unit); for a continuous system the square root
+        of the summed mean-square responses of all outputs to unit-intensity white noise on every input). ``inf`` for a continuous system
         with D != 0 (not strictly proper).
 
     Raises
@@ -126,9 +126,10 @@ def hinf_norm(sys, *, return_frequency=False, n_check=400, rtol=1e-6):
         if not np.isclose(at_peak, peak, rtol=rtol, atol=1e-300):
             raise AnalysisError(f"H-infinity norm {peak!r} but sigma_max {at_peak!r} at its frequency {omega_peak}")
     if ss.nstates:
-        s = np.abs(np.linalg.eigvals(ss.A))
-        s = np.log(s) / dt if dt is not None else s
-        s = np.abs(s[np.isfinite(s) & (s > 0)])
+        poles = np.linalg.eigvals(ss.A).astype(complex)
+        with np.errstate(divide="ignore"):  # a pole at z = 0 has no continuous equivalent
+            s = np.abs(np.log(poles)) / dt if dt is not None else np.abs(poles)  # |s| = |ln z| / dt
+        s = s[np.isfinite(s) & (s > 0)]
         lo = 0.1 * (s.min() if s.size else 1.0)
         hi = 10.0 * (s.max() if s.size else 1.0)
         if dt is not None:
