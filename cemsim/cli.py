@@ -250,13 +250,13 @@ def _build_parser():
                    help="modes: mode shapes animated in a self-contained HTML page (.html) or the modes at their "
                         "peak as meshes (.glb); model: the model as a tube mesh (.glb)")
     _add_model(p)
-    p.add_argument("--modes", default="7,8,9", metavar="N,N,...",
+    p.add_argument("--modes", default=None, metavar="N,N,...",
                    help="mode numbers as `cemsim modes` lists them (default 7,8,9: the first elastic modes)")
     p.add_argument("--out", default=None, metavar="FILE", help="output .html or .glb (default modes.html / model.glb)")
     p.add_argument("--scale", type=_positive_float, default=None, metavar="X",
                    help="factor on the mass-normalized shapes, m sqrt(kg) (default: peak 8 %% of the model length)")
-    p.add_argument("--frames", type=int, default=24, metavar="N", help="frames per cycle, a multiple of 4 (24)")
-    p.add_argument("--fmax", type=_positive_float, default=30.0, metavar="HZ",
+    p.add_argument("--frames", type=int, default=None, metavar="N", help="frames per cycle, a multiple of 4 (24)")
+    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
                    help="modes solved up to this frequency (Hz; default 30)")
     p.add_argument("--cables", action="store_true", help="also draw the suspension cables")
 
@@ -285,8 +285,8 @@ def _build_parser():
     p.add_argument("--ids", action="store_true", help="frf/sigma: identified frequencies/damping (Tables 2.1/2.3)")
     p.add_argument("--pairs", default=None, metavar="OUT:IN,...",
                    help="frf: output:input pairs, e.g. accel_3:thruster_3,oss1_x:thruster_1")
-    p.add_argument("--fmin", type=_positive_float, default=0.05, metavar="HZ", help="frf/sigma: lowest Hz (0.05)")
-    p.add_argument("--fmax", type=_positive_float, default=30.0, metavar="HZ", help="frf/sigma: highest Hz (30)")
+    p.add_argument("--fmin", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: lowest Hz (0.05)")
+    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: highest Hz (30)")
     return parser
 
 
@@ -423,11 +423,17 @@ def _plot(args):
     out = args.out or f"{args.what}.png"
     check_image_path(out)  # before the (slow) model
     if args.what == "model":
+        given = [o for o, v in (("--damped", args.damped), ("--ids", args.ids), ("--pairs", args.pairs),
+                                ("--fmin", args.fmin), ("--fmax", args.fmax)) if v]
+        if given:
+            raise CemsimError(f"{', '.join(given)}: for 'plot frf' and 'plot sigma', not 'plot model'")
         from cemsim.viz.plots import plot_model
 
         path = plot_model(args.model, out)
         print(f"wrote {path}")
         return 0
+    args.fmin = 0.05 if args.fmin is None else args.fmin
+    args.fmax = 30.0 if args.fmax is None else args.fmax
     if args.fmin >= args.fmax:
         raise CemsimError(f"--fmin ({args.fmin:g} Hz) must be below --fmax ({args.fmax:g} Hz)")
     if args.pairs and args.what != "frf":
@@ -911,6 +917,14 @@ def _view(args):
     suffix = check_scene_path(out)  # before the (slow) model
     if args.what == "model" and suffix != ".glb":
         raise CemsimError(f"{out}: `view model` writes a .glb mesh; animated mode shapes: `view modes --out FILE.html`")
+    if args.what == "model":
+        given = [o for o, v in (("--modes", args.modes), ("--scale", args.scale), ("--frames", args.frames),
+                                ("--fmax", args.fmax)) if v is not None]
+        if given:
+            raise CemsimError(f"{', '.join(given)}: for 'view modes', not 'view model'")
+    args.modes = "7,8,9" if args.modes is None else args.modes
+    args.frames = 24 if args.frames is None else args.frames
+    args.fmax = 30.0 if args.fmax is None else args.fmax
     numbers = _mode_list(args.modes)
     from cemsim.viz.scene import MAX_FRAMES
 

@@ -318,6 +318,8 @@ _run = run_cli
     (["view", "modes", "--modes", "7,x", "--out", "{tmp}/m.html"], "--modes takes mode numbers"),
     (["view", "modes", "--modes", "0", "--out", "{tmp}/m.html"], "--modes takes mode numbers >= 1"),
     (["view", "modes", "--modes", "7,,8", "--out", "{tmp}/m.html"], "with none empty"),
+    (["view", "model", "--modes", "999", "--out", "{tmp}/m.glb"], "--modes: for 'view modes', not 'view model'"),
+    (["plot", "model", "--damped", "x", "--out", "{tmp}/m.png"], "--damped: for 'plot frf' and 'plot sigma'"),
     (["view", "modes", "--frames", "1000000", "--out", "{tmp}/m.html"], "from 4 to 720"),
     (["view", "modes", "--frames", "6", "--out", "{tmp}/m.html"], "multiple of 4"),
     (["view", "modes", "--out", "{tmp}/missing/m.html"], "no writable folder"),
