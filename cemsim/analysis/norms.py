@@ -45,8 +45,8 @@ def h2_norm(sys, *, rtol=1e-6):
     -------
     float
         ||G||_2 (units of output per unit input per sqrt(Hz-like unit); for a continuous system the square root
-        of the summed mean-square responses of all outputs to unit-intensity white noise on every input). ``inf`` for a continuous system
-        with D != 0 (not strictly proper).
+        of the summed mean-square responses of all outputs to unit-intensity white noise on every input).
+        ``inf`` for a continuous system with D != 0 (not strictly proper).
 
     Raises
     ------
