@@ -291,3 +291,11 @@ def test_lac_elastic_stability_tells_a_rigid_body_divergence_from_an_elastic_one
                                   discrete=positive_feedback(lac.discrete))
     bad = evaluate_controller(flipped, structure, modes=modes, pfreq_modes=(7,), cpot_max=1.0)
     assert bad.elastic_abscissa > 0 and not bad.requirements["elastic_modes_stable"]
+
+
+def test_an_h2_specification_given_as_an_lvf_one_is_named_by_its_kind():
+    from cemsim.control.lvf import load_lvf_spec
+    from cemsim.errors import ModelFileError
+
+    with pytest.raises(ModelFileError, match=r"haclac_1_2.toml: controller.kind: must be 'lvf' .* got 'h2'"):
+        load_lvf_spec("haclac-1.2")

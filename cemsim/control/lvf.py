@@ -162,11 +162,11 @@ def load_lvf_spec(name_or_path):
         pseudo-integrator order other than 1 or 2, non-positive break frequency.
     """
     file, raw = read_controller(name_or_path)
-    _unknown(raw, _TOP_KEYS, file, "")
     ctl = raw.get("controller", {})
-    _unknown(ctl, _CONTROLLER_KEYS, file, "controller.")
-    if ctl.get("kind", "lvf") != "lvf":
+    if isinstance(ctl, dict) and ctl.get("kind", "lvf") != "lvf":  # (before its keys: an H2 file has others)
         raise ModelFileError(file, "controller.kind", f"must be 'lvf' for an LVF spec, got {ctl.get('kind')!r}")
+    _unknown(raw, _TOP_KEYS, file, "")
+    _unknown(ctl, _CONTROLLER_KEYS, file, "controller.")
     gt = raw.get("gains")
     if gt is None:
         raise ModelFileError(file, "gains", "missing")
