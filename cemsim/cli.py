@@ -423,8 +423,8 @@ def _plot(args):
     out = args.out or f"{args.what}.png"
     check_image_path(out)  # before the (slow) model
     if args.what == "model":
-        given = [o for o, v in (("--damped", args.damped), ("--ids", args.ids), ("--pairs", args.pairs),
-                                ("--fmin", args.fmin), ("--fmax", args.fmax)) if v]
+        given = [o for o, v in (("--damped", args.damped), ("--ids", args.ids or None), ("--pairs", args.pairs),
+                                ("--fmin", args.fmin), ("--fmax", args.fmax)) if v is not None]
         if given:
             raise CemsimError(f"{', '.join(given)}: for 'plot frf' and 'plot sigma', not 'plot model'")
         from cemsim.viz.plots import plot_model
@@ -436,9 +436,9 @@ def _plot(args):
     args.fmax = 30.0 if args.fmax is None else args.fmax
     if args.fmin >= args.fmax:
         raise CemsimError(f"--fmin ({args.fmin:g} Hz) must be below --fmax ({args.fmax:g} Hz)")
-    if args.pairs and args.what != "frf":
+    if args.pairs is not None and args.what != "frf":
         raise CemsimError("--pairs is for 'plot frf'")
-    pairs = _pairs(args.pairs) if args.pairs else None
+    pairs = _pairs(args.pairs) if args.pairs is not None else None
     from cemsim.modal import solve_modes
     from cemsim.plant import damped_plant, plant_from_modes
     from cemsim.structure import build_structure
@@ -447,7 +447,7 @@ def _plot(args):
     structure = build_structure(args.model)
     modes = solve_modes(structure)
     plants = {"undamped" + (" (Table 2.1 ID)" if args.ids else ""): plant_from_modes(modes, identified=args.ids)}
-    if args.damped:
+    if args.damped is not None:
         plants[f"damped {args.damped}" + (" (Table 2.3 ID)" if args.ids else "")] = damped_plant(
             structure, args.damped, identified=args.ids, undamped_modes=modes)
     if pairs:
@@ -539,7 +539,7 @@ def _plant(args):
     from cemsim.structure import build_structure
 
     structure = build_structure(args.model)
-    if args.damped:
+    if args.damped is not None:
         plant = damped_plant(structure, args.damped, identified=args.ids)
     else:
         plant = plant_from_modes(solve_modes(structure), identified=args.ids)
@@ -715,7 +715,7 @@ def _loop_setup(args):
     modes = solve_modes(structure)
     if controller is None:
         controller = controller_from(args.controller, modes=modes)
-    plant = evaluation_plant(modes, controller.plant, controller.layout)
+    plant = evaluation_plant(modes, controller.plant, controller.layout, controller.sample_rate_hz)
     intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
     return structure, modes, controller, plant, intensity
 
@@ -746,7 +746,8 @@ def _simulate(args):
         if args.json:
             print(json.dumps(out, indent=2))
             return 0
-        print(f"Random test of {controller.name}: {r.duration_s:g} s record at 350 Hz (after {r.settle_s:g} s), "
+        print(f"Random test of {controller.name}: {r.duration_s:g} s record at {controller.sample_rate_hz:g} Hz "
+              f"(after {r.settle_s:g} s), "
               f"1-10 Hz thruster commands {r.disturbance_rms_volts:.3f} V RMS each, loop gain {r.gain:g}, "
               f"delay {r.delay}, seed {r.seed}")
         print(f"{'output':<10} {'simulated':>10} {'covariance':>11} {'sim/cov':>8} {'report meas.':>13}")
@@ -975,7 +976,8 @@ def _record(args):
     written = write_mcap(args.out, r, structure, modes, mode_shapes=mode_shapes, scene_rate_hz=args.scene_rate,
                          magnification=args.magnification,
                          metadata={"model": structure.name, "plant": plant.source})
-    print(f"Random test of {controller.name}: {r.duration_s:g} s at 350 Hz (after {r.settle_s:g} s), seed {r.seed}; "
+    print(f"Random test of {controller.name}: {r.duration_s:g} s at {controller.sample_rate_hz:g} Hz "
+          f"(after {r.settle_s:g} s), seed {r.seed}; "
           f"RMS LOS oss1x {r.rms_arcsec['oss1x']:.2f} arc-sec")
     for topic, info in written["topics"].items():
         extra = f", x{info['magnification']:.4g} magnified" if "magnification" in info else ""

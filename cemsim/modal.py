@@ -36,8 +36,13 @@ _TWO_PI = 2.0 * np.pi
 
 
 def eigsh_shift_invert(K, M, k, sigma):
-    """Shift-invert Lanczos via :func:`scipy.sparse.linalg.eigsh` (the default :data:`EigenSolver`)."""
-    w2, phi = spla.eigsh(K.tocsc(), k=k, M=M.tocsc(), sigma=sigma, which="LM", mode="normal")
+    """Shift-invert Lanczos via :func:`scipy.sparse.linalg.eigsh` (the default :data:`EigenSolver`).
+
+    The Lanczos start vector is fixed (a seeded random vector), so the same matrices give the same modes on every
+    run: ARPACK's own random start made results differ by ~1e-8 from run to run.
+    """
+    v0 = np.random.default_rng(20261213).standard_normal(K.shape[0])
+    w2, phi = spla.eigsh(K.tocsc(), k=k, M=M.tocsc(), sigma=sigma, which="LM", mode="normal", v0=v0)
     order = np.argsort(w2)
     return w2[order], phi[:, order]
 

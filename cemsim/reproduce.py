@@ -433,7 +433,7 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
     plants = {}
     for name in TIME_DOMAIN_CONTROLLERS:
         k = controllers[name]
-        plants[name] = evaluation_plant(modes, k.plant, k.layout)
+        plants[name] = evaluation_plant(modes, k.plant, k.layout, k.sample_rate_hz)
         results[name] = {"random": random_test(plants[name], k, intensity, duration_s=120.0, seed=1)}
     lines += ["| output | " + " | ".join(f"{n}: simulated, covariance, report meas." for n in TIME_DOMAIN_CONTROLLERS)
               + " |", "|---|" + "---|" * len(TIME_DOMAIN_CONTROLLERS)]

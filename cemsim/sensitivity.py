@@ -72,7 +72,7 @@ def evaluate_point(definition, controller="h2-a1.4"):
     spec = load_h2_spec(controller) if isinstance(controller, (str, Path)) else controller
     try:
         ctrl = design_h2(spec, modes)
-        plant = evaluation_plant(modes, spec.plant, spec.layout)
+        plant = evaluation_plant(modes, spec.plant, spec.layout, spec.sample_rate_hz)
     except CemsimError as exc:
         out["controller"] = {"name": spec.name, "error": str(exc)}
         return out

@@ -294,8 +294,11 @@ def test_lac_elastic_stability_tells_a_rigid_body_divergence_from_an_elastic_one
 
 
 def test_an_h2_specification_given_as_an_lvf_one_is_named_by_its_kind():
+    from cemsim.control.h2 import load_h2_spec
     from cemsim.control.lvf import load_lvf_spec
     from cemsim.errors import ModelFileError
 
     with pytest.raises(ModelFileError, match=r"haclac_1_2.toml: controller.kind: must be 'lvf' .* got 'h2'"):
         load_lvf_spec("haclac-1.2")
+    with pytest.raises(ModelFileError, match=r"lvf_1_1.toml: controller.kind: only 'h2' .* got 'lvf'"):
+        load_h2_spec("lvf-1.1")

@@ -23,7 +23,8 @@ def loss_study(cem_structure, cem_modes):
 
 def test_added_damping_is_linear_in_the_loss_factor(loss_study):
     """MSE (eq. 4.19): zeta_added = sum_i eta_i U_i / (2 U) with the band stiffness unchanged -> exactly linear
-    (each case solves its band eigenproblems anew: the shapes agree to the Lanczos tolerance, ~4e-9 here)."""
+    (each case solves its band eigenproblems anew; with the fixed Lanczos start of cemsim.modal they are the same
+    solutions, so the linearity holds to round-off)."""
     one, two = loss_study.cases
     assert set(one["added_damping_pct"]) == {"7", "8", "9", "10", "11", "20", "21", "22", "23"}
     for mode, z in one["added_damping_pct"].items():

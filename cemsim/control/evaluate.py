@@ -4,15 +4,17 @@ The evaluation plant is the undamped CEM with every mode below 30 Hz, Table 2.1'
 damping, the thruster dynamics (eq. 2.8), the Bessel anti-aliasing filter and the one-sample Padé delay
 (§2.2.6), all **continuous (s-domain)**. The loop is closed with the continuous controller
 (``Controller.statespace``, u = -C y); every number below comes from that loop. As a cross-check the
-350 Hz sampled loop (ZOH plant, Tustin controller ``Controller.discrete``) is closed too, and its stability and
-gain limit are reported beside (``discrete_closed_loop_stable``, ``cpot_limit_discrete``).
+sampled loop at the controller's rate (350 Hz for the report's; ZOH plant, Tustin controller
+``Controller.discrete``) is closed too, and its stability and gain limit are reported beside
+(``discrete_closed_loop_stable``, ``cpot_limit_discrete``). The one-sample delay is a sample at that rate, so a
+controller at another rate is evaluated with its own delay in the continuous loop too.
 
 What is computed:
 
 * multivariable margins (eq. 3.4, Osborne-scaled sigma_min(I + L)) at the control inputs (L = C G) and the
   sensor outputs (L = G C) over 0.01-4 Hz (the control bandwidth, Fig. 3.10);
 * the small-gain roll-off margin -20 log10 sup sigma_max(L) (eqs. 3.13, 3.21/3.22) over 5-175 Hz (above the
-  control bandwidth to the Nyquist frequency), the smaller of inputs and outputs;
+  control bandwidth to the Nyquist frequency of the controller's rate), the smaller of inputs and outputs;
 * modal frequency stability (``pfreq``): each of report modes 1-11 moved alone by -15 ... +15 % in 1 % steps;
 * RMS LOS (arc-sec) and RMS controller commands (V) for the 1-10 Hz random thruster disturbance added to the
   thruster commands (§3.1.1), by the continuous Lyapunov equation, with the intensity calibrated by
@@ -34,6 +36,7 @@ import numpy as np
 
 from cemsim.errors import CemsimError
 from cemsim.jsonable import jsonable
+from cemsim.plant.blocks import SAMPLE_RATE_HZ
 
 __all__ = ["ControllerEvaluation", "REPORT", "close_loop_matrices", "closed_loop_rms", "evaluate_controller",
            "evaluation_plant", "gain_limit", "loop_responses"]
@@ -272,7 +275,7 @@ class ControllerEvaluation:
     controller_stable : bool
         Controller open-loop stable.
     closed_loop_stable, discrete_closed_loop_stable : bool
-        Continuous loop (the evaluation) and 350 Hz sampled loop (cross-check).
+        Continuous loop (the evaluation) and the loop sampled at the controller's rate (cross-check).
     spectral_abscissa : float
         Largest real part of the continuous closed-loop poles, 1/s.
     margins : dict
@@ -548,15 +551,18 @@ def closed_loop_rms(controller, plant, intensity, open_loop):
     return {"stable": stable, "rms_arcsec": rms, "rms_volts": volts, "reduction": _reductions(rms, open_loop)}
 
 
-def evaluation_plant(modes, kind="undamped", layout=None):
+def evaluation_plant(modes, kind="undamped", layout=None, sample_rate_hz=SAMPLE_RATE_HZ):
     """The full evaluation plant of a controller: every mode of ``modes`` (the undamped CEM), Table 2.1's
     identified values, actuator/sensor dynamics and delay; ``kind="damped"``: the banded MSE modes of
-    ``layout`` with Table 2.3/2.1's identified values (HAC/PAS)."""
+    ``layout`` with Table 2.3/2.1's identified values (HAC/PAS). ``sample_rate_hz``: the controller's rate (Hz),
+    which sets the one-sample delay and the sampled loop (the report's 350 Hz by default)."""
     from cemsim.plant import damped_plant, plant_from_modes
 
     if kind == "damped":
-        return damped_plant(modes.structure, layout, identified=True, undamped_modes=modes)
-    return plant_from_modes(modes, identified=True)
+        plant = damped_plant(modes.structure, layout, identified=True, undamped_modes=modes)
+    else:
+        plant = plant_from_modes(modes, identified=True)
+    return plant if sample_rate_hz == plant.sample_rate_hz else plant.with_options(sample_rate_hz=sample_rate_hz)
 
 
 def loop_modal_damping(A, plant, states, dt=None):
@@ -595,7 +601,7 @@ def _report_mode_index(plant):
 
 
 def evaluate_controller(controller, structure=None, *, modes=None, plant=None, intensity=None,
-                        bandwidth_hz=4.0, rolloff_band_hz=(5.0, 175.0), pfreq_modes=tuple(range(1, 12)),
+                        bandwidth_hz=4.0, rolloff_band_hz=None, pfreq_modes=tuple(range(1, 12)),
                         pfreq_factors=None, damping_modes=DOMINANT_MODES, n_freq=1500, cpot_max=10.0, cpot_step=0.05):
     """Evaluate a controller against the §3.1.2 requirements on the full evaluation plant.
 
@@ -614,8 +620,8 @@ def evaluate_controller(controller, structure=None, *, modes=None, plant=None, i
         :func:`cemsim.openloop.open_loop_rms` (needs ``structure``).
     bandwidth_hz : float
         Upper end of the margin band (Hz); the lower end is 0.01 Hz.
-    rolloff_band_hz : (float, float)
-        Band of the roll-off margin (Hz).
+    rolloff_band_hz : (float, float), optional
+        Band of the roll-off margin (Hz); default 5 Hz to the controller's Nyquist frequency (175 Hz at 350 Hz).
     pfreq_modes : sequence of int
         Report (Table 2.1) mode numbers perturbed one at a time.
     pfreq_factors : array_like, optional
@@ -669,14 +675,13 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
                 structure = build_structure()
             modes = solve_modes(structure)
         structure = modes.structure if structure is None else structure
-        plant = evaluation_plant(modes, getattr(controller, "plant", "undamped"), getattr(controller, "layout", None))
-        rate = float(getattr(controller, "sample_rate_hz", plant.sample_rate_hz))
-        if rate != plant.sample_rate_hz:  # the sampled loop and its delay at the controller's rate
-            plant = plant.with_options(sample_rate_hz=rate)
+        plant = evaluation_plant(modes, getattr(controller, "plant", "undamped"), getattr(controller, "layout", None),
+                                 float(getattr(controller, "sample_rate_hz", SAMPLE_RATE_HZ)))
     rate = float(getattr(controller, "sample_rate_hz", plant.sample_rate_hz))
     if abs(rate - plant.sample_rate_hz) > 1e-9 * rate:
         raise CemsimError(f"controller {controller.name} runs at {rate:g} Hz but the evaluation plant is sampled at "
                           f"{plant.sample_rate_hz:g} Hz")
+    rolloff_band_hz = (5.0, 0.5 * rate) if rolloff_band_hz is None else tuple(rolloff_band_hz)
     if intensity is None:
         from cemsim.openloop import open_loop_rms
 

@@ -727,11 +727,11 @@ def load_h2_spec(name_or_path):
         filter parameters.
     """
     file, raw = read_controller(name_or_path)
-    _unknown(raw, _TOP_KEYS, file, "")
     ctl = raw.get("controller", {})
-    _unknown(ctl, _CONTROLLER_KEYS, file, "controller.")
-    if ctl.get("kind", "h2") != "h2":
+    if isinstance(ctl, dict) and ctl.get("kind", "h2") != "h2":  # (before its keys: an LVF file has others)
         raise ModelFileError(file, "controller.kind", f"only 'h2' is supported here, got {ctl.get('kind')!r}")
+    _unknown(raw, _TOP_KEYS, file, "")
+    _unknown(ctl, _CONTROLLER_KEYS, file, "controller.")
     dm = raw.get("design_model", {})
     _unknown(dm, _DESIGN_KEYS, file, "design_model.")
     keep = dm.get("keep_modes", list(range(1, 10)))

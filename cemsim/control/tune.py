@@ -68,7 +68,7 @@ def scaled_spec(spec, factors):
     return dataclasses.replace(spec, weights=weights, source=f"{spec.source}; auto-tuned weights ({note})")
 
 
-def quick_requirements(controller, plant, intensity, *, bandwidth_hz=4.0, rolloff_band_hz=(5.0, 175.0),
+def quick_requirements(controller, plant, intensity, *, bandwidth_hz=4.0, rolloff_band_hz=None,
                        rolloff_from_hz=None, n_freq=300):
     """The requirements checked inside the tuning loop, and J_p.
 
@@ -90,6 +90,7 @@ def quick_requirements(controller, plant, intensity, *, bandwidth_hz=4.0, rollof
     G, Cf = loop_responses(plant, controller, f_in)
     pm = plant_margins(G, Cf, 2 * np.pi * f_in)
     out["sigma_min_input"], out["sigma_min_output"] = float(pm.inputs.minimum), float(pm.outputs.minimum)
+    rolloff_band_hz = (5.0, 0.5 * plant.sample_rate_hz) if rolloff_band_hz is None else rolloff_band_hz
     lo = max(rolloff_band_hz[0], rolloff_from_hz or 0.0)
     f_ro = _grid(lo, rolloff_band_hz[1], 2 * n_freq, plant.freq_hz, plant.zeta)
     G, Cf = loop_responses(plant, controller, f_ro, at_hac=controller.inner_gains is not None)
@@ -218,7 +219,7 @@ def auto_tune(spec, modes=None, structure=None, *, groups=DEFAULT_GROUPS, bounds
             from cemsim.openloop import open_loop_rms
 
             intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
-        plant = evaluation_plant(modes, spec.plant, spec.layout)
+        plant = evaluation_plant(modes, spec.plant, spec.layout, spec.sample_rate_hz)
         design_plant = _design_plant(spec, modes)
         rolloff_from = spec.rolloff_from_hz
         history, cache = [], {}

@@ -202,6 +202,9 @@ def list_layouts():
 
 def load_layout(name_or_path):
     """Load a damper layout by file path or by name (searched in ``dampers/layouts/``)."""
+    if not str(name_or_path).strip():
+        raise ModelFileError("<layout>", None, f"a damper layout name or file, not {str(name_or_path)!r} (shipped: "
+                                               f"{', '.join(list_layouts())})")
     candidate = Path(name_or_path)
     if candidate.suffix != ".toml" and not candidate.exists():
         candidate = dampers_dir() / "layouts" / f"{name_or_path}.toml"
