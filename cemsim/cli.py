@@ -965,6 +965,9 @@ def _record(args):
     from cemsim.viz.recording import write_mcap
 
     structure, modes, controller, plant, intensity = _loop_setup(args)
+    if args.scene_rate > controller.sample_rate_hz:  # before the random test (recording.record checks it too)
+        raise CemsimError(f"--scene-rate {args.scene_rate:g} Hz is above the loop's {controller.sample_rate_hz:g} Hz: "
+                          "the truss can be drawn at most once per sample")
     mode_shapes = None
     if controller.plant == "damped":  # the plant's modal coordinates belong to the damped structure's shapes
         import numpy as np

@@ -357,3 +357,18 @@ def test_cli_view_writes_the_page_and_the_mesh(tmp_path, capsys):
     code, out, _ = _run(["view", "model", "--model", str(model), "--out", str(tmp_path / "m.glb")], capsys)
     assert code == 0
     assert trimesh.load(tmp_path / "m.glb", force="mesh").vertices.shape[0] > 0
+
+
+def test_record_refuses_a_scene_rate_above_the_loop_rate_before_the_run(a14_controller, tmp_path, capsys,
+                                                                         monkeypatch):
+    import cemsim.timedomain
+    from cemsim.control.saved import save_controller
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("the random test ran before the scene rate was checked")
+
+    monkeypatch.setattr(cemsim.timedomain, "random_test", no_run)
+    path = tmp_path / "a14.npz"
+    save_controller(a14_controller, path)
+    code, _, err = _run(["record", str(path), "--out", str(tmp_path / "run.mcap"), "--scene-rate", "1000"], capsys)
+    assert code == 2 and "above the loop's 350 Hz" in err and not (tmp_path / "run.mcap").exists()
