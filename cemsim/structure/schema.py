@@ -465,7 +465,7 @@ def model_from_dict(raw, file="<dict>"):
         raise ModelFileError(file, None, "the model has no nodes")
     from cemsim.structure.extras import check_extras
 
-    check_extras(file, extras, {m.group for m in builder.members})
+    check_extras(ctx, extras, {m.group for m in builder.members})
     return ModelDefinition(
         name=name, description=description, source_path=str(file), units=ctx.units, gravity=gravity,
         node_names=tuple(builder.names), node_xyz=np.array(builder.xyz, float).reshape(-1, 3),
