@@ -665,6 +665,7 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
     timing = {}
     t0 = time.perf_counter()
     given_intensity = intensity
+    rate = float(getattr(controller, "sample_rate_hz", SAMPLE_RATE_HZ))
     if plant is None:
         from cemsim.modal import solve_modes
 
@@ -676,8 +677,7 @@ def _evaluate(controller, structure, modes, plant, intensity, bandwidth_hz, roll
             modes = solve_modes(structure)
         structure = modes.structure if structure is None else structure
         plant = evaluation_plant(modes, getattr(controller, "plant", "undamped"), getattr(controller, "layout", None),
-                                 float(getattr(controller, "sample_rate_hz", SAMPLE_RATE_HZ)))
-    rate = float(getattr(controller, "sample_rate_hz", plant.sample_rate_hz))
+                                 rate)
     if abs(rate - plant.sample_rate_hz) > 1e-9 * rate:
         raise CemsimError(f"controller {controller.name} runs at {rate:g} Hz but the evaluation plant is sampled at "
                           f"{plant.sample_rate_hz:g} Hz")
