@@ -192,14 +192,13 @@ def _crosscheck_section(structure):
     return lines, out
 
 
-def _openloop_section(structure, modes):
+def _openloop_section(structure, modes, damped_identified):
+    """Section 6; ``damped_identified``: the phase2_60 plant with Table 2.3's identified values."""
     from cemsim.openloop import KEYS, TABLE_3_1, TABLE_4_17, _los_rms, open_loop_rms
-    from cemsim.plant import damped_plant
 
     r = open_loop_rms(structure, damped="phase2_60", modes=modes)
     # second route: the damped model with Table 2.3's identified values (the report's model after the test)
-    t23 = _los_rms(damped_plant(structure, "phase2_60", identified=True, undamped_modes=modes),
-                   r["disturbance_intensity"], 4)
+    t23 = _los_rms(damped_identified, r["disturbance_intensity"], 4)
     r["damped"]["with_table_2_3_id_rms_arcsec"] = t23
     lines = ["", "## 6. Open-loop RMS LOS, 1-10 Hz random thruster disturbances (Tables 3.1 and 4.17)", "",
              f"Lyapunov RMS of the plant (Table 2.1 identified frequencies and damping) with a 4th-order 1-10 Hz "
@@ -615,7 +614,10 @@ def reproduce(out="reproduction", progress=True, model=None):
     check_lines, check = _crosscheck_section(structure)
     lines += check_lines
     steps.step("open loop")
-    openloop_lines, openloop = _openloop_section(structure, modes)
+    from cemsim.plant import damped_plant, plant_from_modes
+
+    damped_identified = damped_plant(structure, "phase2_60", identified=True, undamped_modes=modes)
+    openloop_lines, openloop = _openloop_section(structure, modes, damped_identified)
     lines += openloop_lines
     steps.step("controllers")
     design_lines, design, controllers, design_results = _design_section(structure, modes)
@@ -643,12 +645,10 @@ def reproduce(out="reproduction", progress=True, model=None):
 
         picture = plot_model(definition, out / "model.png").name
         lines += ["", "## Pictures", "", f"![model]({picture})"]
-        from cemsim.plant import damped_plant, plant_from_modes
         from cemsim.viz.plots import plot_sigma
 
         plants = {"undamped (Table 2.1 ID)": plant_from_modes(modes, identified=True),
-                  "damped phase2_60 (Table 2.3 ID)": damped_plant(structure, "phase2_60", identified=True,
-                                                                  undamped_modes=modes)}
+                  "damped phase2_60 (Table 2.3 ID)": damped_identified}
         sigma = plot_sigma(plants, out / "sigma.png").name
         lines += ["", "Singular values of the thrusters -> LOS and thrusters -> accelerometers responses, undamped "
                   "and damped (report Figs. 2.24-2.27, 4.21-4.25 style):", "", f"![sigma]({sigma})"]
