@@ -146,7 +146,7 @@ def test_bad_mode_numbers_and_frame_counts_are_clear_errors(free_truss, free_tru
         scene.mode_shape_frames(free_truss, free_truss_modes, 7, n_frames=6)
     with pytest.raises(CemsimError, match=f"from 4 to {scene.MAX_FRAMES}"):
         scene.mode_shape_frames(free_truss, free_truss_modes, 7, n_frames=1_000_000)
-    with pytest.raises(CemsimError, match="more than ten times the model's size"):  # float32 would overflow
+    with pytest.raises(CemsimError, match="more than 10 times the model's size"):  # float32 would overflow
         scene.mode_shape_frames(free_truss, free_truss_modes, 7, scale=1e300)
     with pytest.raises(CemsimError, match=r"\.html"):
         scene.mode_shape_html(free_truss, free_truss_modes, [7], tmp_path / "x.htm")
@@ -229,7 +229,7 @@ def test_an_absurd_magnification_is_refused_before_anything_is_written(cem_struc
     from cemsim.errors import CemsimError
 
     sink = recording.MemorySink()
-    with pytest.raises(CemsimError, match="more than ten times its size"):
+    with pytest.raises(CemsimError, match="more than 10 times the model's size"):
         recording.record(_history(cem_structure, cem_modes, n=30), sink, cem_structure, cem_modes,
                          magnification=1e300)
     assert not sink.messages  # nothing half-written
@@ -237,7 +237,7 @@ def test_an_absurd_magnification_is_refused_before_anything_is_written(cem_struc
         recording.record(_history(cem_structure, cem_modes, n=30), sink, cem_structure, cem_modes,
                          scene_rate_hz=1e6)
     path = tmp_path / "run.mcap"
-    with pytest.raises(CemsimError, match="more than ten times its size"):
+    with pytest.raises(CemsimError, match="more than 10 times the model's size"):
         recording.write_mcap(path, _history(cem_structure, cem_modes, n=30), cem_structure, cem_modes,
                              magnification=1e300)
     assert not path.exists()

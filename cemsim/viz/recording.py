@@ -392,6 +392,7 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
         What was written: topics with message counts, magnification.
     """
     from cemsim.errors import CemsimError
+    from cemsim.viz.scene import check_excursion
 
     run = _as_run(result)
     t = run.time
@@ -424,9 +425,8 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
             magnification = 0.05 * extent / peak if peak > 0 else 1.0
         elif not (np.isfinite(magnification) and magnification > 0):
             raise CemsimError(f"magnification must be a positive number, got {magnification!r}")
-        elif not magnification * peak <= 10.0 * extent:  # (also catches an overflow to inf)
-            raise CemsimError(f"magnification {magnification:g} moves the truss {magnification * peak:.3g} m, more "
-                              f"than ten times its size ({extent:.3g} m): choose a smaller one (or none: automatic)")
+        else:
+            check_excursion("magnification", magnification, magnification * peak, extent)
         scene = picks, disp, parts
     written = {}
     for topic, (names, values) in run.channels.items():

@@ -52,6 +52,19 @@ _MODE_COLOURS = (0x1f77b4, 0xd62728, 0x2ca02c, 0xff7f0e, 0x9467bd, 0x8c564b, 0xe
 SCENE_SUFFIXES = (".html", ".glb")
 #: Most frames per cycle of a mode-shape animation (each frame stores every drawn node)
 MAX_FRAMES = 720
+#: Largest drawn excursion of a node, in multiples of the drawn model's largest extent (beyond it a mode-shape
+#: scale or a recording's magnification is refused: the picture says nothing and float32 overflows)
+MAX_EXCURSION = 10.0
+
+
+def check_excursion(option, value, excursion, size):
+    """Refuse a drawing ``option`` (``scale``, ``magnification``) whose ``value`` moves a node ``excursion`` m,
+    more than :data:`MAX_EXCURSION` times the drawn model's ``size`` (m); also an overflow to inf or NaN."""
+    from cemsim.errors import CemsimError
+
+    if not excursion <= MAX_EXCURSION * size:
+        raise CemsimError(f"{option} {value:g} moves the truss {excursion:.3g} m, more than {MAX_EXCURSION:g} times "
+                          f"the model's size ({size:.3g} m): choose a smaller {option} (or none: automatic)")
 
 
 def _trimesh():
@@ -394,11 +407,8 @@ def mode_shape_frames(structure, modes, mode_number, *, scale=None, n_frames=24,
     elif not (np.isfinite(scale) and scale != 0):
         raise CemsimError(f"scale must be a finite non-zero number, got {scale!r}")
     else:
-        size = float(np.ptp(structure.xyz[nodes], axis=0).max())
-        peak = abs(scale) * float(np.linalg.norm(phi_nodes[nodes], axis=1).max())
-        if peak > 10.0 * size:
-            raise CemsimError(f"scale {scale:g} draws mode {mode_number} {peak:.3g} m out, more than ten times the "
-                              f"model's size ({size:.3g} m): choose a smaller scale (or none: automatic)")
+        check_excursion("scale", scale, abs(scale) * float(np.linalg.norm(phi_nodes[nodes], axis=1).max()),
+                        float(np.ptp(structure.xyz[nodes], axis=0).max()))
     quarter = n_frames // 4
     m = np.arange(-quarter, quarter + 1)
     levels = np.sin(0.5 * np.pi * m / quarter)
