@@ -92,11 +92,68 @@ def test_h1_frf_and_era_from_random_data():
     np.testing.assert_allclose(modes.zeta, z, rtol=0.03)
 
 
+def test_era_default_hankel_size_uses_the_data():
+    """Without block counts ERA sizes its Hankel matrix from the order (10 times): three lightly damped modes at
+    350 Hz come out exact (measured 6e-8; 10 blocks, the old default, left the frequencies 2 % and the damping
+    ten times off)."""
+    dt, w, z = 1 / 350, 2 * np.pi * np.array([1.7, 2.4, 3.0]), np.array([0.0035, 0.0022, 0.0034])
+    Ac = np.zeros((6, 6))
+    for k in range(3):
+        Ac[2 * k, 2 * k + 1] = 1.0
+        Ac[2 * k + 1, 2 * k], Ac[2 * k + 1, 2 * k + 1] = -w[k] ** 2, -2 * z[k] * w[k]
+    sysd = control.sample_system(control.ss(Ac, np.array([[0], [1], [0], [0.7], [0], [-0.4]]),
+                                            np.array([[1, 0, 0.5, 0, 0.8, 0]]), 0), dt)
+    A, B, C = (np.asarray(x) for x in (sysd.A, sysd.B, sysd.C))
+    markov = np.array([np.zeros((1, 1))] + [C @ np.linalg.matrix_power(A, k - 1) @ B for k in range(1, 1200)])
+    modes = era_modes(markov, dt, order=6)
+    np.testing.assert_allclose(modes.freq_hz, w / (2 * np.pi), rtol=1e-8)
+    np.testing.assert_allclose(modes.zeta, z, rtol=1e-6)
+
+
+def test_era_match_pairs_poles_one_to_one_and_skips_unstable_and_noise_poles():
+    from cemsim.timedomain.era import EraModes
+
+    # 2.0 Hz: the pole that sits on the model's (peak 10), an unstable computational one (huge peak), a
+    # noise pole nearer in frequency than the real one but insignificant; 2.2 Hz: a strong neighbour (peak 30)
+    ident = EraModes(freq_hz=np.array([1.95, 1.99, 2.005, 2.2]), zeta=np.array([0.05, -0.01, 0.30, 0.04]),
+                     peak=np.array([10.0, 1e12, 0.05, 30.0]), order=8)
+    got = ident.match([(1.96, 0.05), (2.18, 0.04)])
+    assert got == [(1.95, 0.05), (2.2, 0.04)]  # the old rule (largest peak within 15 %) gave 2.2 Hz to both
+    # a model mode without a stable significant identified pole near it has none (not a neighbour's)
+    assert np.isnan(ident.match([(3.0, 0.02)])[0][0])
+    # two model modes never share one identified pole
+    one = EraModes(np.array([2.0]), np.array([0.05]), np.array([1.0]), 2)
+    got = one.match([(1.98, 0.05), (2.03, 0.05)])
+    assert got[0] == (2.0, 0.05) and np.isnan(got[1][0])
+
+
+def test_era_peak_of_an_unstable_pole_is_its_distance_from_the_unit_circle():
+    """An identified pole just outside the unit circle ranks like its mirror just inside it (it had 1e12)."""
+    dt, r = 0.01, 0.999
+    markov = []
+    for radius in (r, 1 / r):
+        th = 2 * np.pi * 2.0 * dt
+        A = radius * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        B, C = np.array([[1.0], [0.0]]), np.array([[1.0, 0.0]])
+        markov.append(np.array([np.zeros((1, 1))] + [C @ np.linalg.matrix_power(A, k - 1) @ B for k in range(1, 60)]))
+    stable, unstable = (era_modes(m, dt, order=2) for m in markov)
+    assert unstable.zeta[0] < 0 < stable.zeta[0]
+    assert unstable.peak[0] == pytest.approx(stable.peak[0], rel=0.01)
+
+
 def test_era_rejects_ill_posed_requests():
     with pytest.raises(CemsimError, match="Markov parameters"):
         era_modes(np.zeros((10, 2)), 0.01, 2)
     with pytest.raises(CemsimError, match="needs"):
+        era_modes(np.zeros((6, 2, 2)), 0.01, 4)
+    with pytest.raises(CemsimError, match="rank 0"):  # no response at all: nothing to realize
         era_modes(np.zeros((10, 2, 2)), 0.01, 4)
+    rng = np.random.default_rng(0)
+    one_mode = np.array([np.zeros((1, 1))] + [[[0.99 ** k * np.cos(0.3 * k)]] for k in range(1, 60)])
+    exact = era_modes(one_mode, 0.01, 6)  # a single mode holds two states, not six: the order is its rank
+    assert exact.order == 2 and exact.zeta[0] == pytest.approx(-np.log(0.99) / np.hypot(np.log(0.99), 0.3))
+    noisy = era_modes(one_mode + 1e-6 * rng.standard_normal(one_mode.shape), 0.01, 6)
+    assert noisy.order == 6 and np.isfinite(noisy.zeta).all()
     with pytest.raises(CemsimError, match="nperseg"):
         h1_frf(np.zeros((100, 1)), np.zeros((100, 1)), 350.0, 256)
 
@@ -175,6 +232,23 @@ def test_dwell_is_the_open_loop_until_closure_and_reduces_the_los_after(plant, a
         assert closed < 0.8 * r.rms_open_loop_arcsec[key], key
 
 
+def test_open_loop_dwell_reaches_the_plants_frequency_response(plant, a14):
+    """A 300-s dwell at 1 Hz on all thrusters: the steady-state LOS amplitude (least-squares sine fit over the last
+    100 s) equals the continuous plant's response to the eight equal sines, in arc-sec (the digital loop's plant
+    is the exact ZOH model, whose sinc is 1 - 1.4e-5 here; no computational delay in open loop)."""
+    from cemsim.timedomain.experiments import ARCSEC, LOS
+
+    f = 1.0
+    r = dwell_test(plant, a14, [f], t_excite_s=300.0, t_close_s=300.0, duration_s=300.5)
+    sel = (r.t > 200.0) & (r.t < 300.0)
+    basis = np.column_stack([np.sin(2 * np.pi * f * r.t[sel]), np.cos(2 * np.pi * f * r.t[sel])])
+    fitted = np.linalg.lstsq(basis, r.los_open_loop[sel], rcond=None)[0]
+    amplitude = np.hypot(fitted[0], fitted[1])  # arc-sec per output
+    G = np.asarray(plant.with_options(delay=False).frequency_response(
+        np.array([f]), [f"thruster_{j}" for j in range(1, 9)], list(LOS)).response)[:, :, 0].sum(axis=1)
+    np.testing.assert_allclose(amplitude, np.abs(G) * np.sinc(f / 350.0) / ARCSEC, rtol=1e-3)  # measured 1e-5
+
+
 def test_open_loop_free_decay_identifies_the_table_2_1_damping(plant, a14):
     r = decay_test(plant, a14, FIRST_THREE_HZ, gain=0.0)
     table = {7: (1.775, 0.35), 8: (2.432, 0.22), 9: (3.042, 0.34)}  # Table 2.1 ID, applied to the plant
@@ -192,15 +266,28 @@ def test_closed_loop_free_decay_identifies_the_loop_poles(plant, a14):
     assert r.modes[0]["model_zeta_pct"] > 5.0  # the first torsion is actively damped (Table 3.7: 14.8 %)
 
 
-def test_closed_loop_frf_era_identifies_the_first_torsion(plant, a14, intensity):
-    """ERA on noisy closed-loop FRFs (report §3.3.5). The first torsion is separated from the other loop poles
-    and is identified within 10 %; pitch bending (2.47 Hz) sits 2 % from a 14 %-damped loop pole at 2.53 Hz, which
-    ERA merges (identified 7-10 % against 5.7 %), so only its frequency is checked."""
+def test_closed_loop_frf_era_identifies_the_first_three_modes(plant, a14, intensity):
+    """ERA on noisy closed-loop H1 FRFs of a 600-s random test (report §3.3.5) against the loop's eigenvalues.
+    Measured (seed 3): 14.91 / 5.35 / 10.57 % against 14.82 / 5.16 / 10.41 %; with 4096-sample Welch segments the
+    H1 leakage bias at the lightly damped loop modes gave 15.84 / 6.54 / 12.02 %."""
     r = frf_test(plant, a14, intensity, duration_s=600.0, seed=3)
     by = {row["report_mode"]: row for row in r.modes}
-    assert by[7]["era_zeta_pct"] == pytest.approx(by[7]["model_zeta_pct"], rel=0.10)
-    for m in (7, 8, 9):
-        assert by[m]["era_hz"] == pytest.approx(by[m]["model_hz"], rel=0.03), m
+    for m, rel in ((7, 0.05), (8, 0.10), (9, 0.05)):
+        assert by[m]["era_zeta_pct"] == pytest.approx(by[m]["model_zeta_pct"], rel=rel), m
+        assert by[m]["era_hz"] == pytest.approx(by[m]["model_hz"], rel=1e-2), m  # measured <= 0.54 %
+
+
+def test_free_decay_era_identifies_every_reproduced_controllers_loop_poles(reproduction):
+    """`cemsim reproduce`'s decay tests (section 10), HAC/PAS's two 48-50 %-damped poles near 1 Hz included: ERA
+    (order 200) against the loop's eigenvalues (measured within 0.01 points; at order 100 HAC/PAS's were 43 % for
+    48 % and none)."""
+    from cemsim.reproduce import TIME_DOMAIN_CONTROLLERS
+
+    td = json.loads((reproduction / "results.json").read_text())["time_domain"]
+    for name in TIME_DOMAIN_CONTROLLERS:
+        for row in td[name]["decay"]["modes"]:
+            assert row["era_hz"] == pytest.approx(row["model_hz"], rel=1e-3), (name, row)
+            assert row["era_zeta_pct"] == pytest.approx(row["model_zeta_pct"], abs=0.1), (name, row)
 
 
 def test_cpot_time_domain_instability_at_the_eigenvalue_limit(plant, a14, intensity):

@@ -17,6 +17,13 @@ from cemsim.errors import CemsimError
 
 __all__ = ["EraModes", "era", "era_modes", "frf_markov", "h1_frf"]
 
+#: Default Hankel matrix size of :func:`era`, rows and columns, per state of the order (the usual 5-10). Measured:
+#: three modes of 0.2-0.35 % damping at 350 Hz from exact Markov parameters, order 6: damping within 1e-4 / 6e-8
+#: (relative) with 4 / 10 times the order, 10 blocks (the earlier default) a sign off; two modes from the H1
+#: estimate of a random test: 1.8 / 3.1 % with 10 / 20 times, 16 % with the whole record (the later Markov
+#: parameters are leakage and noise).
+HANKEL_PER_ORDER = 10
+
 
 def h1_frf(u, y, fs, nperseg):
     """H1 estimate of the frequency responses from inputs ``u`` (n, m) to outputs ``y`` (n, p).
@@ -66,9 +73,11 @@ def era(markov, order, rows=None, cols=None):
     markov : ndarray (n, p, m)
         Y_0 (feedthrough, unused), Y_1, Y_2, ... of the pulse response.
     order : int
-        Model order (states) kept from the Hankel matrix's singular values.
+        Model order (states) kept from the Hankel matrix's singular values; at most the matrix's numerical rank
+        (noise-free data of fewer states), which ``A.shape[0]`` returns.
     rows, cols : int, optional
-        Block rows and columns of the Hankel matrix (default: enough for ``order`` and the data).
+        Block rows and columns of the Hankel matrix (default: :data:`HANKEL_PER_ORDER` times ``order`` rows and
+        columns, as far as the Markov parameters allow, at least what ``order`` needs).
 
     Returns
     -------
@@ -79,8 +88,10 @@ def era(markov, order, rows=None, cols=None):
     if Y.ndim != 3:
         raise CemsimError(f"Markov parameters must have shape (n, p, m), got {Y.shape}")
     n, p, m = Y.shape
-    rows = rows or max(int(np.ceil(2 * order / p)), 10)
-    cols = cols or max(int(np.ceil(2 * order / m)), 10)
+    # default: Hankel rows and columns about HANKEL_PER_ORDER times the order, as far as the data holds,
+    # at least what the order needs
+    rows = rows or max(int(np.ceil(2 * order / p)), min(int(np.ceil(HANKEL_PER_ORDER * order / p)), (n - 2) // 2))
+    cols = cols or max(int(np.ceil(2 * order / m)), min(int(np.ceil(HANKEL_PER_ORDER * order / m)), n - 2 - rows))
     if rows + cols + 1 > n:
         raise CemsimError(f"ERA needs {rows + cols + 1} Markov parameters for {rows} x {cols} blocks, got {n}")
     if order > min(rows * p, cols * m):
@@ -92,6 +103,10 @@ def era(markov, order, rows=None, cols=None):
             H0[i * p:(i + 1) * p, j * m:(j + 1) * m] = Y[1 + i + j]
             H1[i * p:(i + 1) * p, j * m:(j + 1) * m] = Y[2 + i + j]
     U, s, Vt = np.linalg.svd(H0, full_matrices=False)
+    rank = int(np.sum(s > s[0] * max(H0.shape) * np.finfo(float).eps)) if s[0] > 0 else 0
+    if rank == 0:
+        raise CemsimError("ERA: the Markov parameters are all zero (rank 0): there is no response to realize")
+    order = min(order, rank)  # noise-free data of fewer states: the rest of the singular values are round-off
     U, sk, Vt = U[:, :order], s[:order], Vt[:order]
     r = 1.0 / np.sqrt(sk)
     A = (r[:, None] * (U.T @ H1 @ Vt.T)) * r[None, :]
@@ -107,11 +122,12 @@ class EraModes:
     Attributes
     ----------
     freq_hz, zeta : ndarray
-        Natural frequency (Hz) and damping ratio of each mode.
+        Natural frequency (Hz) and damping ratio of each mode (zeta < 0: an unstable identified pole).
     peak : ndarray
-        The mode's contribution to the peak of the identified responses, ||C v|| ||w B|| / (1 - |z|) (the units
+        The mode's contribution to the peak of the identified responses, ||C v|| ||w B|| / |1 - |z|| (the units
         of the data): small for computational modes that fit noise.
     order : int
+        The order realized (the one asked for, or the data's rank if that is lower).
     """
 
     freq_hz: np.ndarray
@@ -119,24 +135,54 @@ class EraModes:
     peak: np.ndarray
     order: int
 
-    def nearest(self, f_hz, window=0.15):
-        """(frequency, damping) of the identified mode with the largest ``peak`` within ``window`` (relative) of
-        ``f_hz``; (nan, nan) if there is none."""
-        near = np.flatnonzero(np.abs(np.log(self.freq_hz / f_hz)) <= np.log1p(window)) if self.freq_hz.size else []
-        if len(near) == 0:
-            return np.nan, np.nan
-        k = near[int(np.argmax(self.peak[near]))]
-        return float(self.freq_hz[k]), float(self.zeta[k])
+    def match(self, model_modes, window=0.15, significance=0.01):
+        """The identified mode for each model mode, one to one: list of (frequency Hz, damping ratio), (nan, nan)
+        where none qualifies.
+
+        ``model_modes``: (frequency Hz, damping ratio) pairs, e.g. a model's loop poles. Candidates for a model mode
+        are the stable identified modes within ``window`` (relative) of its frequency whose ``peak`` is at least
+        ``significance`` times the largest among them (computational modes that fit noise fall out); of those, the
+        assignment minimizes the total s-plane distance |s_id - s_model| / |s_model| (scipy's
+        ``linear_sum_assignment``), so one identified pole is never reported for two modes and a strong
+        neighbour does not win over the pole that sits on the model's.
+        """
+        from scipy.optimize import linear_sum_assignment
+
+        model = [(float(f), float(z)) for f, z in model_modes]
+        if not model or not self.freq_hz.size:
+            return [(np.nan, np.nan)] * len(model)
+
+        def s_plane(f, z):
+            w = 2 * np.pi * np.asarray(f, float)
+            z = np.asarray(z, float)
+            return w * (-z + 1j * np.sqrt(np.maximum(1.0 - z * z, 0.0)))
+
+        s_id = s_plane(self.freq_hz, self.zeta)
+        cost = np.full((len(model), self.freq_hz.size), np.inf)
+        for i, (f, z) in enumerate(model):
+            near = (np.abs(np.log(self.freq_hz / f)) <= np.log1p(window)) & (self.zeta > 0)
+            if near.any():
+                near &= self.peak >= significance * self.peak[near].max()
+            s_m = s_plane(f, z)
+            cost[i, near] = np.abs(s_id[near] - s_m) / abs(s_m)
+        big = 1e6  # linear_sum_assignment needs finite costs: an impossible pair costs more than any real one
+        r, c = linear_sum_assignment(np.where(np.isfinite(cost), cost, big))
+        out = [(np.nan, np.nan)] * len(model)
+        for i, k in zip(r, c):
+            if np.isfinite(cost[i, k]):
+                out[i] = (float(self.freq_hz[k]), float(self.zeta[k]))
+        return out
 
 
 def era_modes(markov, dt, order, rows=None, cols=None):
     """ERA realization (:func:`era`) and its oscillatory modes: s = log(z)/dt, f = |s|/2 pi, zeta = -Re s/|s|."""
     A, B, C, _ = era(markov, order, rows, cols)
+    order = A.shape[0]
     z, V = np.linalg.eig(A)
     W = np.linalg.solve(V, B)
     keep = (np.abs(z) > 0) & (z.imag > 1e-9)
     z, peak = z[keep], (np.linalg.norm(C @ V, axis=0) * np.linalg.norm(W, axis=1))[keep]
-    peak = peak / np.maximum(1.0 - np.abs(z), 1e-12)
+    peak = peak / np.maximum(np.abs(1.0 - np.abs(z)), 1e-12)  # an unstable pole is not ranked above all others
     s = np.log(z) / dt
     f = np.abs(s) / (2 * np.pi)
     zeta = -s.real / np.abs(s)

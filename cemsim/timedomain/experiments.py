@@ -311,8 +311,8 @@ def _model_loop_modes(plant, controller, loop, delay, report_modes):
 def _era_rows(era, model_modes):
     """One dict per (report mode, model Hz, model zeta): the model's loop pole beside the ERA pole for it."""
     rows = []
-    for rm, f_model, z_model in model_modes:
-        f_era, z_era = era.nearest(f_model)
+    identified = era.match([(f, z) for _, f, z in model_modes])
+    for (rm, f_model, z_model), (f_era, z_era) in zip(model_modes, identified):
         rows.append({"report_mode": rm, "model_hz": f_model, "model_zeta_pct": 100 * z_model, "era_hz": f_era,
                      "era_zeta_pct": 100 * z_era})
     return rows
@@ -320,7 +320,7 @@ def _era_rows(era, model_modes):
 
 @_one_blas_thread
 def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gain=1.0, amplitude_volts=1.0,
-               t_excite_s=7.0, duration_s=20.0, order=100, delay="sample", decimate=7):
+               t_excite_s=7.0, duration_s=20.0, order=200, delay="sample", decimate=7):
     """Free-decay test: sines at ``frequencies_hz`` on all thrusters for ``t_excite_s`` with the loop at ``gain``
     (0: open loop), then the free decay of the accelerometers and LOS outputs for ``duration_s``, identified by ERA
     (the free response y[k] = C A^k x0 is a one-input pulse response) and compared with the loop's poles.
@@ -328,8 +328,9 @@ def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gai
     Parameters
     ----------
     order : int
-        ERA model order (100: measured on H2/LQG A1.4, the first three modes' loop poles are identified to 0.03
-        points of damping; order 40 misses by up to 2 points).
+        ERA model order. 200: on every shipped controller the first three modes' loop poles are identified to
+        0.01 points of damping (HAC/PAS's two 48-50 %-damped poles near 1 Hz included); at 100 HAC/PAS's are
+        missed (43 % for 48 %, none for the other) while the others still hold to 0.01 points.
     decimate : int
         The decay record is decimated by this factor (350 Hz -> 50 Hz) before ERA, by keeping every
         ``decimate``-th sample (the modes identified lie far below the new Nyquist frequency; the record is
@@ -364,7 +365,7 @@ def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gai
     era = era_modes(np.concatenate([np.zeros_like(yd[:1]), yd]), dt * step, int(order), blocks,
                     min(yd.shape[0] - blocks - 2, 4 * blocks * yd.shape[1]))
     out = _era_rows(era, _model_loop_modes(plant, controller, loop, delay, report_modes))
-    return DecayResult(controller=controller.name, gain=float(gain), frequencies_hz=freqs, order=int(order),
+    return DecayResult(controller=controller.name, gain=float(gain), frequencies_hz=freqs, order=era.order,
                        modes=out, t=np.arange(n) * dt, response=Y[:, rows], outputs=tuple(meas + list(LOS)))
 
 
@@ -384,8 +385,8 @@ class FrfResult:
 
 
 @_one_blas_thread
-def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s=600.0, nperseg=4096,
-             order=80, hankel_blocks=30, gain=1.0, delay="sample", band_hz=(0.2, 20.0), era_band_hz=12.5, seed=None):
+def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s=600.0, nperseg=16384,
+             order=120, hankel_blocks=40, gain=1.0, delay="sample", band_hz=(0.2, 20.0), era_band_hz=12.5, seed=None):
     """Closed-loop random test -> H1 FRF (thruster disturbances -> accelerometers) -> ERA (report §3.3.5).
 
     Parameters
@@ -395,11 +396,13 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     duration_s : float
         Record length (s).
     nperseg : int
-        Welch segment (samples, even): frequency resolution fs/nperseg.
+        Welch segment (samples, even): frequency resolution fs/nperseg. The H1 estimate is biased (leakage) at
+        lightly damped loop modes that ring longer than a segment; 16384 samples (47 s at 350 Hz, 24 averages in
+        600 s) keeps it small.
     order, hankel_blocks : int
-        ERA model order and block rows (= columns) of its Hankel matrix. The defaults were chosen from a
-        stabilization study on H2/LQG A1.4 (orders 60-120, 20-40 blocks, bands 10-20 Hz: the first torsion's
-        identified damping stays within 13.5-16.5 % against the model's 14.7 %).
+        ERA model order and block rows (= columns) of its Hankel matrix. Defaults measured on H2/LQG A1.4, 600 s,
+        seeds 1-4 (model 14.82 / 5.16 / 10.41 %): modes 7 / 8 / 9 identified at 14.87-14.98 / 5.16-5.57 /
+        10.21-10.63 %; with 4096-sample segments, order 80 and 30 blocks 14.95-15.84 / 6.46-6.54 / 12.0-13.0 %.
     band_hz : (float, float)
         Disturbance band (broader than the 1-10 Hz performance disturbance, to excite every loop mode).
     era_band_hz : float
@@ -409,7 +412,7 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     -------
     FrfResult
         Per mode: the model's closed-loop pole (matched to the structural mode by eigenvectors) and the ERA pole
-        nearest to it in frequency.
+        paired with it (:meth:`~cemsim.timedomain.era.EraModes.match`).
     """
     from cemsim.timedomain.era import era_modes, frf_markov, h1_frf
 
