@@ -419,6 +419,7 @@ def test_simulate_cli_bad_input_exits_2(argv, words, capsys):
     (["--duration", "1e-6"], "too short"),
     (["--duration", "1e12"], "longer than the 3600 s"),
     (["--test", "cpot", "--duration", "1"], "a CPOT growth measurement needs at least 20 s"),
+    (["--test", "frf", "--duration", "30"], "three 16384-sample (46.8-s) Welch segments needs at least"),
     (["--seed", "-1"], "seed must be an integer >= 0"),
 ])
 def test_simulate_cli_record_lengths_and_seed(tmp_path, a14, options, words, capsys):
@@ -435,3 +436,7 @@ def test_an_empty_npz_file_is_named(tmp_path, capsys):
     empty.write_bytes(b"")
     code, _, err = run_cli(["simulate", str(empty)], capsys)
     assert code == 2 and "empty.npz: not a readable .npz file" in err
+    text = tmp_path / "text.npz"
+    text.write_text("not arrays\n")
+    code, _, err = run_cli(["simulate", str(text)], capsys)
+    assert code == 2 and "text.npz: not a readable .npz file" in err and "allow_pickle" not in err

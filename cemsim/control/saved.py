@@ -94,6 +94,9 @@ def load_controller(path):
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(path, None, "no such file")
+    if not zipfile.is_zipfile(path):  # numpy would read any other file as a pickle and advise allow_pickle
+        raise ModelFileError(path, None, "not a readable .npz file (not a zip archive of arrays, as "
+                                         "`cemsim design --save` writes)")
     try:
         npz = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:

@@ -416,9 +416,11 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     """
     from cemsim.timedomain.era import era_modes, frf_markov, h1_frf
 
-    duration_s = _record_length("duration_s", duration_s, 0.0, "")
-    if nperseg % 2:
-        raise CemsimError(f"nperseg must be even, got {nperseg}")
+    if not (isinstance(nperseg, (int, np.integer)) and nperseg >= 16 and nperseg % 2 == 0):
+        raise CemsimError(f"nperseg must be an even number of samples >= 16, got {nperseg!r}")
+    dt = controller.discrete.dt
+    duration_s = _record_length("duration_s", duration_s, 2 * nperseg * dt,
+                                f"an H1 estimate from three {nperseg}-sample ({nperseg * dt:.3g}-s) Welch segments")
     meas = list(controller.discrete.input_labels)
     loop = digital_loop(plant, controller, outputs=(), gain=gain, delay=delay)
     if not loop.is_stable():
