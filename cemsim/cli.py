@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -723,7 +724,7 @@ def _loop_setup(args):
 def _simulate(args):
     from cemsim.control.evaluate import REPORT
     from cemsim.timedomain import cpot_test, decay_test, dwell_test, frf_test, random_test
-    from cemsim.timedomain.experiments import report_mode_frequencies
+    from cemsim.timedomain.experiments import CPOT_MAX_GAIN, report_mode_frequencies
 
     if args.plot and args.test != "dwell":
         raise CemsimError("--plot draws the dwell test: give --test dwell")
@@ -812,8 +813,11 @@ def _simulate(args):
     for g, q in zip(r.gains, r.growth):
         print(f"  gain {g:4.2f}: RMS growth over the record x{q:.3g}")
     rep = ref.get("cpot_limit")
-    print(f"time-domain instability at gain {r.unstable_gain:g}; eigenvalue limit {r.eigenvalue_limit:.3f}; "
-          f"report {'-' if rep is None else rep}")
+    seen = (f"time-domain instability at gain {r.unstable_gain:g}" if math.isfinite(r.unstable_gain) else
+            f"no divergence up to gain {max(r.gains):g} (the end of the scan)")
+    limit = (f"{r.eigenvalue_limit:.3f}" if math.isfinite(r.eigenvalue_limit) else
+             f"none up to gain {CPOT_MAX_GAIN:g}")
+    print(f"{seen}; eigenvalue limit {limit}; report {'-' if rep is None else rep}")
     return 0
 
 

@@ -400,6 +400,17 @@ def test_simulate_cli_runs_a_saved_controller(tmp_path, a14, capsys):
     assert "loop closed at 10 s" in capsys.readouterr().out and picture.stat().st_size > 10_000
 
 
+def test_cpot_default_scan_goes_beyond_the_eigenvalue_limit(cem_modes, plant, intensity):
+    """Tuned A1.4's loop stays stable to gain 2.96: the default scan goes on past 3.0 (it stopped there and reported
+    "instability at gain inf" beside an eigenvalue limit of 2.96)."""
+    from cemsim.control import build_controller
+
+    tuned = build_controller("h2-a1.4", cem_modes, tuned=True)
+    r = cpot_test(plant, tuned, intensity, seed=2)
+    assert 2.9 < r.eigenvalue_limit < 3.4
+    assert r.eigenvalue_limit < r.unstable_gain <= r.eigenvalue_limit + 0.5 and max(r.gains) == r.unstable_gain
+
+
 @pytest.mark.parametrize("argv, words", [
     (["simulate", "missing.npz"], "no such file"),
     (["simulate", "h2-nope"], "no such controller file"),

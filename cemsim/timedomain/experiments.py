@@ -26,6 +26,8 @@ __all__ = ["CpotResult", "DecayResult", "DwellResult", "FrfResult", "RandomResul
            "dwell_test", "frf_test", "random_test"]
 
 ARCSEC = math.pi / 180.0 / 3600.0
+#: Highest loop gain multiplier the default CPOT scan (and its eigenvalue limit search) goes to
+CPOT_MAX_GAIN = 10.0
 LOS = ("oss1_x", "oss1_y", "oss2_x", "oss2_y", "oss4_x", "oss4_y")
 KEYS = ("oss1x", "oss1y", "oss2x", "oss2y", "oss4x", "oss4y")
 
@@ -461,20 +463,26 @@ def cpot_test(plant, controller, intensity, gains=None, *, duration_s=40.0, dela
     by more than ``growth_limit`` over the record is the time-domain instability (report §3.5: 1.7-1.9).
 
     The eigenvalue limit (spectral radius of the same discrete loop reaching 1, by bisection) is returned beside.
+    ``gains`` default: 1.0 in steps of 0.1 to 0.5 beyond the eigenvalue limit (at least 3.0, at most
+    :data:`CPOT_MAX_GAIN`). ``unstable_gain`` is inf when no scanned gain diverged.
     """
     from cemsim.control.evaluate import gain_limit
 
     # the growth is the last quarter's RMS over the second quarter's: at 20 s a quarter holds almost two periods
     # of the slowest mode a gain destabilizes (the roll mode, 0.355 Hz, of the report's limit cycles, §3.3.4)
     duration_s = _record_length("duration_s", duration_s, 20.0, "a CPOT growth measurement")
-    gains = list(np.round(np.arange(1.0, 3.01, 0.1), 6)) if gains is None else [float(g) for g in gains]
-    if not gains or any(not (math.isfinite(g) and g > 0) for g in gains):
-        raise CemsimError(f"CPOT gains must be positive numbers, got {gains}")
+    if gains is not None:
+        gains = [float(g) for g in gains]
+        if not gains or any(not (math.isfinite(g) and g > 0) for g in gains):
+            raise CemsimError(f"CPOT gains must be positive numbers, got {gains}")
 
     def stable(k):
         return digital_loop(plant, controller, outputs=(), gain=k, delay=delay).is_stable()
 
-    limit = gain_limit(stable, k_max=max(gains) + 1.0, step=0.05, tol=1e-3)
+    limit = gain_limit(stable, k_max=CPOT_MAX_GAIN if gains is None else max(gains) + 1.0, step=0.05, tol=1e-3)
+    if gains is None:  # 1.0, 1.1, ... to 0.5 beyond the eigenvalue limit (a loop just past it grows slowly)
+        top = min(CPOT_MAX_GAIN, max(3.0, limit + 0.5)) if math.isfinite(limit) else CPOT_MAX_GAIN
+        gains = list(np.round(np.arange(1.0, top + 0.05, 0.1), 6))
     growth, unstable = [], math.inf
     d = None
     for g in gains:
