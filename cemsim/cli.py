@@ -527,7 +527,12 @@ def _crosscheck(args):
         for p in r.peaks:
             print(f"{p['mode']:>4} {p['freq_hz']:7.3f}  {p['outputs']:<15} {p['peak_direct']:11.4e} "
                   f"{p['peak_modal']:11.4e} {p['error_pct']:7.3f}%")
-        print(f"max peak error {r.max_peak_error_pct:.3f} % (acceptance 2 %)")
+        if key == "damped_real_modes_mse":  # the report's approximation, measured against the exact damped model
+            print(f"max peak error {r.max_peak_error_pct:.3f} % (not held to the 2 % acceptance: this is the error "
+                  "of the real-mode + MSE approximation against the complex damped structure)")
+        else:
+            verdict = "ok" if r.max_peak_error_pct < 2.0 else "FAIL"
+            print(f"max peak error {r.max_peak_error_pct:.3f} % (acceptance 2 %: {verdict})")
         print("convergence: relative residual over 0.05-10 Hz vs modes kept")
         for c in r.convergence:
             print(f"  {c['n_modes']:>3} modes (to {c['max_freq_hz']:6.2f} Hz): {c['relative_residual']:.3e}")
@@ -558,12 +563,11 @@ def _plant(args):
           f"{'yes' if summary['dynamics'] else 'no'}")
     if summary["overrides"]:
         print(f"  identified overrides ({len(summary['overrides'])}):")
-        print(f"  {'mode':>4} {'report':>6}  {'description':<28} {'Hz from':>8} {'Hz':>8} {'zeta % from':>11} "
-              f"{'zeta %':>7}")
+        print(f"  {'mode':>4} {'report':>6} {'Hz from':>8} {'Hz':>8} {'zeta % from':>11} {'zeta %':>7}  description")
         for o in summary["overrides"]:
             rep = "-" if o["report_mode"] is None else o["report_mode"]
-            print(f"  {o['mode']:>4} {rep:>6}  {o['description'][:28]:<28} {o['freq_hz_from']:8.4f} "
-                  f"{o['freq_hz']:8.4f} {o['damping_pct_from']:11.3f} {o['damping_pct']:7.3f}")
+            print(f"  {o['mode']:>4} {rep:>6} {o['freq_hz_from']:8.4f} {o['freq_hz']:8.4f} "
+                  f"{o['damping_pct_from']:11.3f} {o['damping_pct']:7.3f}  {o['description']}")
     return 0
 
 

@@ -155,11 +155,13 @@ class WhatIfResult:
 
     def table(self):
         """A text table: per case the added damping of modes 7-11, 20-23 and the average x / y LOS reduction."""
-        head = f"{'case':<46} {'dampers':>7} " + " ".join(f"{m:>5}" for m in DOMINANT) + f" {'x red.':>7} {'y red.':>7}"
-        lines = [head, " " * 55 + "added damping of report mode (%)" + " " * 14 + "open-loop LOS"]
+        w = max([len("case")] + [len(c["label"]) for c in self.cases])  # whole labels: they differ at their ends
+        modes = " ".join(f"{m:>5}" for m in DOMINANT)
+        head = f"{'case':<{w}} {'dampers':>7} {modes} {'x red.':>7} {'y red.':>7}"
+        lines = [head, " " * (w + 9) + "added damping of report mode (%)" + " " * 14 + "open-loop LOS"]
         for c in self.cases:
             z = " ".join(f"{c['added_damping_pct'].get(str(m), float('nan')):5.2f}" for m in DOMINANT)
-            lines.append(f"{c['label'][:46]:<46} {c['dampers']:>7} {z} {100 * c['reduction']['average_x']:6.1f}% "
+            lines.append(f"{c['label']:<{w}} {c['dampers']:>7} {z} {100 * c['reduction']['average_x']:6.1f}% "
                          f"{100 * c['reduction']['average_y']:6.1f}%")
         return "\n".join(lines)
 
