@@ -139,7 +139,7 @@ class CalibrationResult:
 
     model: str
     path: str
-    parameters: dict  # name -> {"initial", "tuned", "bounds", "source"}
+    parameters: dict  # name -> {"initial", "tuned", "bounds", "unit" (the model file's), "source"}
     before: list  # ModeMatch
     after: list
     cost_before: float
@@ -167,10 +167,10 @@ class CalibrationResult:
 
     def summary(self):
         lines = [f"Calibration of {self.model} ({self.evaluations} model evaluations, {self.seconds:.0f} s): "
-                 f"{self.message}", "", f"{'parameter':<28} {'initial':>12} {'tuned':>12}   bounds"]
+                 f"{self.message}", "", f"{'parameter':<28} {'initial':>12} {'tuned':>12}   {'unit':<8} bounds"]
         for name, p in self.parameters.items():
-            lines.append(f"{name:<28} {p['initial']:12.5g} {p['tuned']:12.5g}   [{p['bounds'][0]:g}, "
-                         f"{p['bounds'][1]:g}]")
+            lines.append(f"{name:<28} {p['initial']:12.5g} {p['tuned']:12.5g}   {p.get('unit') or '-':<8} "
+                         f"[{p['bounds'][0]:g}, {p['bounds'][1]:g}]")
         lines += ["", f"{'report mode':<34} {'report Hz':>9} {'before':>9} {'after':>9} {'error':>8}  ok"]
         for k, (b, a) in enumerate(zip(self.before, self.after)):
             before = "-" if b.matched_freq_hz is None else f"{b.matched_freq_hz:9.4f}"
@@ -286,7 +286,7 @@ def calibrate(model=None, names=None, write=False, max_evaluations=400, progress
     result = CalibrationResult(
         model=definition.name, path=path,
         parameters={n: {"initial": params[n].value, "tuned": tuned[n], "bounds": list(params[n].bounds),
-                        "source": params[n].source} for n in names},
+                        "unit": params[n].unit, "source": params[n].source} for n in names},
         before=before, after=after, cost_before=float(r0 @ r0), cost_after=float(r1 @ r1),
         evaluations=len(history), seconds=time.perf_counter() - start, message=solution.message,
         history=history, ordered=[bool(t.get("ordered", False)) for t in targets])

@@ -902,8 +902,11 @@ def _sensitivity(args):
           f"{100 * result.step:g} %, {2 * n + 1} models, {result.backend}); {result.controller} "
           "re-synthesized on every model and closed on that model's evaluation plant")
     print(result.table())
+    base = result.base["controller"].get("reduction_y")
     print(f"average y reduction over all models: {100 * lo:.1f} .. {100 * hi:.1f} %"
-          + (" (issue acceptance for A1.4: >= 60 %)" if a14 else ""))
+          + (f" (the report's A1.4 expectation, accepted from 60 %: the base model's {100 * base:.1f} % "
+             f"{'meets' if base >= 0.6 else 'misses'} it)" if a14 and base is not None and math.isfinite(base)
+             else ""))
     if args.plot:
         print(f"wrote {args.plot}")
     return 0

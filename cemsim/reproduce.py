@@ -543,21 +543,24 @@ def _sensitivity_section(definition, out):
              "own model (`cemsim sensitivity`). d ln f / d ln p is the difference over the two sides (one-sided where "
              "a bound clips a side); for a stiffness factor it is half the mode's strain-energy share in the members "
              "it scales.", "",
-             "| parameter | value | low .. high | A1.4 x red. % low / high | A1.4 y red. % low / high | "
+             "| parameter | value | unit | low .. high | A1.4 x red. % low / high | A1.4 y red. % low / high | "
              + " | ".join(f"d ln f{m} / d ln p" for m in FREQ_MODES) + " |",
-             "|---|---|---|---|---|" + "---|" * len(FREQ_MODES),
-             f"| (base) | | | {_fmt(_times100(b.get('reduction_x')), '.1f')} | "
+             "|---|---|---|---|---|---|" + "---|" * len(FREQ_MODES),
+             f"| (base) | | | | {_fmt(_times100(b.get('reduction_x')), '.1f')} | "
              f"{_fmt(_times100(b.get('reduction_y')), '.1f')} |" + " |" * len(FREQ_MODES)]
     for p in result.parameters:
         c_lo, c_hi = p["at_low"]["controller"], p["at_high"]["controller"]
         red = [f"{_fmt(_times100(c_lo.get(k)), '.1f')} / {_fmt(_times100(c_hi.get(k)), '.1f')}"
                for k in ("reduction_x", "reduction_y")]
         d = p["sensitivity"]["d_ln_f"]
-        lines.append(f"| {p['name']} | {p['value']:.4g} | {p['low']:.4g} .. {p['high']:.4g} | {red[0]} | {red[1]} | "
+        lines.append(f"| {p['name']} | {p['value']:.4g} | {p.get('unit') or '-'} | {p['low']:.4g} .. {p['high']:.4g} | "
+                     f"{red[0]} | {red[1]} | "
                      + " | ".join(f"{d[str(m)]:+.3f}" if str(m) in d else "-" for m in FREQ_MODES) + " |")
     if "reduction_y" in b and math.isfinite(lo):
         lines += ["", f"Over all {2 * len(result.parameters) + 1} models the A1.4 average y reduction lies in "
-                  f"{100 * lo:.1f} .. {100 * hi:.1f} % (the issue's acceptance: >= 60 %): no single tuned parameter, "
+                  f"{100 * lo:.1f} .. {100 * hi:.1f} % (the report's 75 % expectation is accepted from 60 %; the "
+                  f"base model's {100 * b['reduction_y']:.1f} % {'meets' if b['reduction_y'] >= 0.6 else 'misses'} "
+                  "it): no single tuned parameter, "
                   f"within {100 * result.step:g} %, moves it by more than "
                   f"{100 * max(hi - b['reduction_y'], b['reduction_y'] - lo):.1f} points. Section 7 shows what holds "
                   "it: the y LOS that report modes 10 and 20, undamped by A1.4, carry at the gimbals."]

@@ -103,7 +103,8 @@ class SensitivityResult:
     """Results of :func:`parameter_sensitivity`.
 
     ``base``: the metrics of the unperturbed model (:func:`evaluate_point`); ``parameters``: per parameter
-    ``{"name", "value", "low", "high", "at_low", "at_high", "sensitivity"}`` with ``sensitivity`` the central
+    ``{"name", "value", "low", "high", "unit", "at_low", "at_high", "sensitivity"}`` (values in ``unit``, the model
+    file's unit of the parameter, "" for a factor) with ``sensitivity`` the central
     differences per unit ln p over the two sides (``"d_ln_f"`` per report mode, ``"reduction_x"``, ``"reduction_y"`` and
     ``"los_ratio"`` per output); ``step``, ``controller``, ``model``, ``backend``.
     """
@@ -134,16 +135,17 @@ class SensitivityResult:
         frequency sensitivities d ln f / d ln p of report modes 7-11."""
         fcols = " ".join(f"{'f' + str(m):>7}" for m in FREQ_MODES)
         title = f"{self.controller} reduction (%)"
-        head = [f"{'':<28} {'':>10} {'':>21}   {title:^35}   d ln f / d ln p of report mode",
-                f"{'parameter':<28} {'value':>10} {'low .. high':>21}   {'x low / high':>17} {'y low / high':>17}   "
-                + fcols]
+        head = [f"{'':<28} {'':>10} {'':>8} {'':>21}   {title:^35}   d ln f / d ln p of report mode",
+                f"{'parameter':<28} {'value':>10} {'unit':<8} {'low .. high':>21}   {'x low / high':>17} "
+                f"{'y low / high':>17}   " + fcols]
         b = self.base["controller"]
-        lines = head + [f"{'(base)':<28} {'':>10} {'':>21}   {_pct(b.get('reduction_x')):>17} "
+        lines = head + [f"{'(base)':<28} {'':>10} {'':<8} {'':>21}   {_pct(b.get('reduction_x')):>17} "
                         f"{_pct(b.get('reduction_y')):>17}"]
         for p in self.parameters:
             lo, hi = p["at_low"]["controller"], p["at_high"]["controller"]
             s = p["sensitivity"]["d_ln_f"]
-            lines.append(f"{p['name']:<28} {p['value']:>10.4g} {p['low']:>10.4g} .. {p['high']:<9.4g}  "
+            lines.append(f"{p['name']:<28} {p['value']:>10.4g} {p.get('unit') or '-':<8} "
+                         f"{p['low']:>10.4g} .. {p['high']:<9.4g}  "
                          f"{_pct(lo.get('reduction_x')) + ' / ' + _pct(hi.get('reduction_x')):>17} "
                          f"{_pct(lo.get('reduction_y')) + ' / ' + _pct(hi.get('reduction_y')):>17}   "
                          + " ".join(f"{s.get(str(m), math.nan):>+7.3f}" for m in FREQ_MODES))
@@ -254,6 +256,6 @@ def parameter_sensitivity(model=None, parameters=None, step=0.1, controller="h2-
     if "error" in points[0]["controller"]:
         raise CemsimError(f"{controller}: the controller cannot be synthesized on the unperturbed model "
                           f"{definition.name!r}: {points[0]['controller']['error']}")
-    rows = [_differences(n, value, lo, hi, points[1 + 2 * i], points[2 + 2 * i])
-            for i, (n, value, lo, hi) in enumerate(sides)]
+    rows = [{**_differences(n, value, lo, hi, points[1 + 2 * i], points[2 + 2 * i]),
+             "unit": definition.parameters[n].unit} for i, (n, value, lo, hi) in enumerate(sides)]
     return SensitivityResult(definition.name, spec.name, float(step), points[0], rows, backend)

@@ -115,5 +115,13 @@ class UnitSystem:
             "dimensionless": 1.0,
         }[dimension]
 
+    def label(self, dimension):
+        """The unit of ``dimension`` (as :meth:`scale` names them) in this system, e.g. ``"lbf/in"``; ``""`` for
+        dimensionless."""
+        L, F, M = self.length, self.force, self.mass
+        return {"length": L, "force": F, "mass": M, "stiffness": f"{F}/{L}", "inertia": f"{M}*{L}^2",
+                "acceleration": f"{L}/s^2", "linear_density": f"{M}/{L}", "modulus": f"{F}/{L}^2",
+                "area": f"{L}^2", "dimensionless": ""}[dimension]
+
     def __repr__(self):
         return f"UnitSystem(length={self.length!r}, force={self.force!r}, mass={self.mass!r})"

@@ -94,6 +94,9 @@ def test_valid_model_loads():
     assert len(d.members) == 8 + 12 + 3 + 4 + 4 + 1 + 3
     assert len(d.node_names) == 1 + 12 + 3
     assert d.parameters["k_strut"].bounds == (1e5, 5e5)
+    # each parameter knows what the model uses it as, and its unit in the file's system
+    assert (d.parameters["k_strut"].dimension, d.parameters["k_strut"].unit) == ("stiffness", "lbf/in")
+    assert (d.parameters["m_strut"].dimension, d.parameters["m_strut"].unit) == ("mass", "lb")
     # inch/pound file converted to SI: 264 kip/in node to node
     strut = next(m for m in d.members if m.id == 1)
     assert strut.stiffness == pytest.approx(264000.0 * 4.4482216152605 / 0.0254, rel=1e-12)
@@ -295,6 +298,8 @@ BAD_INPUTS = {
     ),
     # parameters
     "undeclared parameter": (_set(("member_class", "strut", "mass"), "$m_nope"), "member_class.strut.mass"),
+    "one parameter used as a stiffness and as a mass": (
+        _set(("member_class", "strut", "mass"), "$k_strut"), "member_class.strut.mass"),
     "parameter reference without $": (
         _set(("member_class", "strut", "mass"), "m_strut"),
         "member_class.strut.mass",

@@ -21,7 +21,7 @@ The file format is documented in ``models/README.md``.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +51,10 @@ class ParameterDef:
     source: str
     bounds: tuple[float, float] | None = None
     description: str = ""
+    #: what the model uses it as (``"mass"``, ``"length"``, ``"stiffness"``, ``"dimensionless"``, ...; None
+    #: when unused or used where no dimension is declared), and its unit in the file's system
+    dimension: str | None = None
+    unit: str = ""
 
 
 @dataclass(frozen=True)
@@ -232,7 +236,7 @@ class _Reader:
         value = self.raw(name, default)
         if value is default:
             return value
-        x = self.ctx.number(value, self.key(name))
+        x = self.ctx.number(value, self.key(name), dimension)
         if positive and not x > 0:
             self.fail(name, f"must be positive, not {x:g}")
         if nonnegative and not x >= 0:
@@ -245,7 +249,8 @@ class _Reader:
             return value
         if not isinstance(value, list) or len(value) != size:
             self.fail(name, f"must be a list of {size} numbers, not {value!r}")
-        vec = np.array([self.ctx.number(v, f"{self.key(name)}[{i}]") for i, v in enumerate(value)], float)
+        vec = np.array([self.ctx.number(v, f"{self.key(name)}[{i}]", "dimensionless" if unit else dimension)
+                        for i, v in enumerate(value)], float)
         if unit:
             norm = np.linalg.norm(vec)
             if norm == 0:
@@ -278,8 +283,9 @@ class _Context:
         self.units = UnitSystem()
         self.parameters = {}
         self.provenance = {}
+        self.dimensions = {}  # parameter name -> (dimension, first key that used it)
 
-    def number(self, value, key):
+    def number(self, value, key, dimension=None):
         if isinstance(value, bool):
             raise ModelFileError(self.file, key, f"must be a number, not {value!r}")
         if isinstance(value, (int, float)):
@@ -294,6 +300,11 @@ class _Context:
                 raise ModelFileError(self.file, key, f"unknown parameter {value!r} (declared: {known})")
             x = self.parameters[pname].value
             self.provenance[key] = f"parameter {pname}: {self.parameters[pname].source}"
+            if dimension is not None:
+                used = self.dimensions.setdefault(pname, (dimension, key))
+                if used[0] != dimension:
+                    raise ModelFileError(self.file, key, f"parameter {value!r} is used as a {dimension} here and as "
+                                                         f"a {used[0]} at {used[1]}: one parameter, one dimension")
         elif isinstance(value, dict):
             unknown = set(value) - {"value", "source"}
             if unknown or "value" not in value or "source" not in value:
@@ -472,7 +483,9 @@ def model_from_dict(raw, file="<dict>"):
         node_mass=np.array(builder.node_mass, float), node_component=tuple(builder.component),
         members=tuple(builder.members), payloads=tuple(payloads), cables=tuple(cables),
         ground_springs=tuple(springs), thrusters=tuple(thrusters), accelerometers=tuple(accels),
-        parameters=dict(ctx.parameters), provenance=dict(ctx.provenance), aliases=dict(builder.aliases),
+        parameters={n: replace(p, dimension=ctx.dimensions[n][0], unit=ctx.units.label(ctx.dimensions[n][0]))
+                    if n in ctx.dimensions else p for n, p in ctx.parameters.items()},
+        provenance=dict(ctx.provenance), aliases=dict(builder.aliases),
         extras=extras,
     )
 
@@ -494,7 +507,7 @@ def _read_member_class(r):
     if isinstance(r.table.get("stiffness_factor"), list):  # a product of factors
         r.used.add("stiffness_factor")
         for k, f in enumerate(r.table["stiffness_factor"]):
-            value = r.ctx.number(f, f"{r.key('stiffness_factor')}[{k}]")
+            value = r.ctx.number(f, f"{r.key('stiffness_factor')}[{k}]", "dimensionless")
             if not value > 0:
                 r.fail("stiffness_factor", f"factor {k} must be positive, not {value:g}")
             factor *= value
@@ -763,7 +776,7 @@ class _Builder:
         inertia_v = r.raw("inertia")
         if not isinstance(inertia_v, list) or len(inertia_v) not in (3, 6):
             r.fail("inertia", "must be [Ixx, Iyy, Izz] or [Ixx, Iyy, Izz, Ixy, Iyz, Ixz]")
-        iv = [self.ctx.number(v, f"{r.key('inertia')}[{k}]") * self.ctx.units.scale("inertia")
+        iv = [self.ctx.number(v, f"{r.key('inertia')}[{k}]", "inertia") * self.ctx.units.scale("inertia")
               for k, v in enumerate(inertia_v)]
         inertia = np.diag(iv[:3])
         if len(iv) == 6:
