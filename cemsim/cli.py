@@ -192,7 +192,7 @@ def _build_parser():
                    help="syntheses allowed to --auto-tune (default 60, about 1 s each)")
     p.add_argument("--optimize-gains", action="store_true",
                    help="LVF only: redesign the gains (SANDY-like, §3.4.4) before the requirements report")
-    p.add_argument("--var-limit", type=_positive_float, default=0.5, metavar="V2",
+    p.add_argument("--var-limit", type=_positive_float, default=None, metavar="V2",
                    help="thruster command variance limit for --optimize-gains (V^2, default 0.5)")
     p.add_argument("--save-spec", default=None, metavar="PATH",
                    help="with --optimize-gains: write the designed LVF specification (.toml)")
@@ -633,6 +633,9 @@ def _design(args):
         raise CemsimError(f"--optimize-gains/--save-spec design LVF gains; {args.controller} is {kind!r}")
     if args.save_spec and not args.optimize_gains:
         raise CemsimError("--save-spec writes the gains designed by --optimize-gains: give both")
+    if args.var_limit is not None and not args.optimize_gains:
+        raise CemsimError("--var-limit is the command variance limit of --optimize-gains: give both")
+    args.var_limit = 0.5 if args.var_limit is None else args.var_limit
     if args.max_evaluations is not None and not args.auto_tune:
         raise CemsimError("--max-evaluations is the budget of --auto-tune: give both")
     args.max_evaluations = 60 if args.max_evaluations is None else args.max_evaluations

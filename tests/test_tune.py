@@ -94,6 +94,8 @@ def test_design_cli_option_errors(capsys, tmp_path):
     assert "design LVF gains" in capsys.readouterr().err
     assert main(["design", "lvf-1.1", "--save-spec", str(tmp_path / "x.toml")]) == 2
     assert "give both" in capsys.readouterr().err
+    assert main(["design", "lvf-1.1", "--var-limit", "1"]) == 2  # it was ignored
+    assert "--var-limit is the command variance limit of --optimize-gains" in capsys.readouterr().err
     assert main(["design", "h2-a1.4", "--auto-tune", "--max-evaluations", "3"]) == 2
     assert "--max-evaluations must be at least 8" in capsys.readouterr().err
     assert main(["design", "h2-a1.4", "--max-evaluations", "30"]) == 2

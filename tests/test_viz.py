@@ -325,6 +325,8 @@ _run = run_cli
     (["view", "modes", "--out", "{tmp}/missing/m.html"], "no writable folder"),
     (["record", "h2-a1.4", "--out", "{tmp}/run.txt"], "must end in .mcap"),
     (["record", "h2-a1.4", "--out", "{tmp}/missing/run.mcap"], "no writable folder"),
+    (["plot", "model", "--out", "{tmp}/missing/m.png"], "no writable folder"),  # it created the folder
+    (["plot", "sigma", "--out", "{tmp}"], "a directory"),
     (["record", "{tmp}/missing.npz", "--out", "{tmp}/run.mcap"], "no such file"),
     (["record", "no-such-controller", "--out", "{tmp}/run.mcap"], "no such controller file"),
 ])

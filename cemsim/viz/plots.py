@@ -25,8 +25,15 @@ def _pyplot():
 
 
 def check_image_path(out):
-    """Raise :class:`~cemsim.errors.CemsimError` unless ``out`` has an image suffix matplotlib can write."""
+    """Raise :class:`~cemsim.errors.CemsimError` unless ``out`` has an image suffix matplotlib can write and lies
+    in an existing, writable folder (as every other file cemsim writes: a mistyped folder is not created)."""
+    import os
+
     from cemsim.errors import CemsimError
+
+    p = Path(out)
+    if p.is_dir() or not p.parent.is_dir() or not os.access(p.parent, os.W_OK):
+        raise CemsimError(f"cannot write {out}: {'a directory' if p.is_dir() else 'no writable folder'}")
 
     plt = _pyplot()
     fig = plt.figure()
@@ -46,7 +53,6 @@ def _save(plt, fig, out, dpi):
     out = Path(out)
     try:
         check_image_path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=dpi)
     except (OSError, ValueError) as exc:
         raise CemsimError(f"cannot write {out}: {exc}") from None
