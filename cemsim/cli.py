@@ -392,7 +392,7 @@ def _dampers(args):
         return (f"{value[0] / lb_in / 1e3:8.1f} {value[1]:6.3f} {design[0] / value[0]:7.3f} "
                 f"{design[1] / value[1]:9.3f}")
 
-    print(f"Damper properties by the design equations (eqs. 4.24-4.44) at {args.temperature:g} deg F, beside "
+    print(f"Damper properties by the design equations (eqs. 4.20-4.44) at {args.temperature:g} deg F, beside "
           f"report Table 4.10 (predicted, 70 deg F) and Table 4.12 (measured, 75 deg F); k in kip/in, "
           f"ratios design/table")
     for name, rows in table.items():

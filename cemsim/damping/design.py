@@ -1,4 +1,5 @@
-"""Damper design equations of the report (§4.4.4, eqs. 4.24-4.44) and their back-fit to its tables.
+"""Damper design equations of the report (§4.4.4: end assemblies eqs. 4.20-4.23, damper section eqs. 4.24-4.44)
+and their back-fit to its tables.
 
 A damper strut (Fig. 4.9) is two end assemblies ``k_e`` in series with the damper section: an inner tube
 ``k_it`` in parallel with the damping path, which is, in series, a ring (hub) ``k_r``, a VEM wrap ``k_v``
@@ -430,7 +431,8 @@ class DamperProperties:
 
 
 def damper_properties(damper_type, law, f_hz, temperature_F):
-    """Node-to-node stiffness and loss factor of a damper strut (eqs. 4.24-4.44).
+    """Node-to-node stiffness and loss factor of a damper strut (end assemblies eqs. 4.20-4.23, damper section
+    eqs. 4.24-4.44).
 
     Parameters
     ----------
