@@ -3,11 +3,13 @@
 Band-limited random thruster forces (1 N RMS per thruster, 0-10 Hz) drive both models at 350 Hz, open
 loop and with the report's LVF 1.1 (flown first-order pseudo-integrator, Table 3.4 gains) closed around
 the eight accelerometers with a one-sample computational delay. Printed: the relative RMS error of the
-difference below 10 Hz per output, the convergence with the integrator step and with the modes kept,
-and the full model's real-time factor.
+difference below 10 Hz per output and the full model's real-time factor; with ``--measure`` also the
+convergence with the integrator step and with the modes kept.
 
 Run as ``python examples/fullsim_crosscheck.py`` for a quick look (0.5 s of simulated time), or with
-``--measure`` for the tables quoted in cemsim/fullsim.py (10 s runs; ~5 min on 2 cores).
+``--measure`` for the tables quoted in cemsim/fullsim.py (10 s runs; ~5 min on 2 cores). The errors are
+broadband (integrator, modal truncation) while the resonant response builds up over the record, so a short
+window shows them larger: the acceptance of tests/test_fullsim.py (LOS 2 %, accelerometers 15 %) is for 4 s.
 """
 
 import argparse
@@ -50,6 +52,8 @@ def main(argv=None):
         print(f"   full model: real-time factor {full.info['real_time_factor']:.2f} "
               f"({full.info['wall_time_s']:.1f} s wall for {duration:g} s); modal model {t_modal:.2f} s wall")
     if not args.measure:
+        print(f"({duration:g} s is a quick look: the relative errors fall as the record grows; tests/test_fullsim.py "
+              "holds 4 s to LOS 2 %, accelerometers 15 %; --measure runs 10 s and the convergence tables)")
         return
     # convergence with the integrator step: 1 s, every step against the finest and against the modal model
     n1 = int(fs.SAMPLE_RATE_HZ)
