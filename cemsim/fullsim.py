@@ -51,9 +51,9 @@ __all__ = ["DEFAULT_STIFFNESS_DAMPING", "DEFAULT_STEPS_PER_SAMPLE", "FullModel",
 DEFAULT_STIFFNESS_DAMPING = 2e-4
 
 #: Integrator steps per 1/350 s sample (h = 1/5600 s). Measured (``examples/fullsim_crosscheck.py
-#: --measure``, 1 s band-limited random run, relative RMS below 10 Hz against h = 1/11200 s): worst
-#: accelerometer 16.5 / 20.6 / 19.8 / 9.9 / 3.9 % at h = 1/350 / 700 / 1400 / 2800 / 5600 s (medians
-#: 10.4 / 4.9 / 4.0 / 3.1 / 0.65 %), LOS 3.5 / 1.6 / 0.7 / 0.3 / 0.1 %. Against the reduced model with
+#: --measure`` on cem_phase2 as shipped, 1 s band-limited random run, relative RMS below 10 Hz against
+#: h = 1/11200 s): worst accelerometer 19.0 / 25.8 / 24.1 / 15.4 / 5.6 % at h = 1/350 / 700 / 1400 / 2800 /
+#: 5600 s (medians 9.6 / 7.1 / 6.3 / 4.6 / 0.80 %), LOS 3.1 / 1.4 / 0.6 / 0.3 / 0.1 %. Against the reduced model with
 #: the modes below 120 Hz (4 s, LVF 1.1 closed loop, gimbal-mass recalibrated model), the worst
 #: accelerometer goes 9.8 / 4.8 / 1.9 % at h = 1/2800 / 5600 / 11200 s: the integrator, not the modal
 #: truncation, dominated at 1/2800 s (15.1 % against the 30 Hz model, 10.2 % at 1/5600 s). 1/5600 s is the

@@ -5,11 +5,12 @@ per thruster, 0-10 Hz): LOS rotations within 2 %, every accelerometer within 15 
 (measured with examples/fullsim_crosscheck.py --measure and the fullsim.DEFAULT_STEPS_PER_SAMPLE note):
 two errors remain in the accelerometers. (1) Modal truncation: they also see the quasi-static part of the
 modes above 30 Hz that the reduced model leaves out; against the finest full run (1 s, h = 1/11200 s) the
-worst channel goes 10.4 % -> 5.0 % -> 2.9 % with the modes below 30, 60, 120 Hz. (2) The integrator: in
-the same 1 s window h = 1/2800 s is within 9.9 % (worst channel, median 3.1 %) of h = 1/11200 s, and
-1/5600 s (the default) within 3.9 %. Both are broadband errors of roughly constant size while the resonant
-response grows, so their relative value falls with the window length (the 1 s numbers are about twice
-the 10 s ones). In this 4 s window, closed loop with LVF 1.1, the worst accelerometer is 10.2 % against
+worst channel goes 12.4 % -> 5.8 % -> 3.4 % with the modes below 30, 60, 120 Hz. (2) The integrator: in
+the same 1 s window h = 1/2800 s is within 15.4 % (worst channel, median 4.6 %) of h = 1/11200 s, and
+1/5600 s (the default) within 5.6 %. Both are broadband errors of roughly constant size while the resonant
+response grows, so their relative value falls with the window length (10 s at the default step: worst
+accelerometer 3.4 % open loop, 4.7 % closed loop with LVF 1.1, against 12.4 % in 1 s). In this 4 s window,
+closed loop with LVF 1.1, the worst accelerometer is 10.2 % against
 the 30 Hz model and 4.8 % against the 120 Hz one (15.1 % and 9.8 % at h = 1/2800 s). The frequency-domain
 cross-check (tests/test_crosscheck.py) sees the same truncation as its 3 % residual.
 """
