@@ -452,9 +452,10 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
         unit = "arc-sec" if key in KEYS else "V"
         lines.append(f"| {key} ({unit}) | " + " | ".join(cells) + " |")
     lines += ["", "Closed-loop damping identified by ERA from the free decay after sines at the first three elastic "
-              "modes (order 200), beside the loop's eigenvalues and the report's ERA identification (Table 3.7, "
-              "§4.6.2); the identified poles are paired one to one with the loop's (the nearest in the s-plane "
-              "among the significant stable ones within 15 % in frequency). CPOT: the loop gain raised by 0.1 with "
+              "modes (the decay is noise-free: ERA keeps every state the record holds, 185-192), beside the loop's "
+              "eigenvalues and the report's ERA identification (Table 3.7, §4.6.2); the identified poles are paired "
+              "one to one with the loop's (least total s-plane distance, among the significant stable ones within "
+              "15 % in frequency). CPOT: the loop gain raised by 0.1 with "
               "the random disturbance on until the response diverges, beside the eigenvalue limit of the same loop "
               "and the report's observed limit.", "",
               "| controller | mode 7: ERA, model, report % | mode 8 | mode 9 | CPOT: time domain, eigenvalues, "

@@ -100,8 +100,8 @@ class UnitSystem:
         self.M = _FACTORS[mass]
 
     def scale(self, dimension):
-        """SI factor for one of ``length, force, mass, stiffness, inertia, acceleration, linear_density,
-        dimensionless``."""
+        """SI factor for one of ``length, force, mass, stiffness, inertia, acceleration, linear_density, modulus,
+        area, dimensionless`` (and ``angle_deg``: 1, degrees stay degrees)."""
         return {
             "length": self.L,
             "force": self.F,
@@ -113,6 +113,7 @@ class UnitSystem:
             "modulus": self.F / self.L ** 2,
             "area": self.L ** 2,
             "dimensionless": 1.0,
+            "angle_deg": 1.0,  # angles are in degrees whatever the system (keys ending in _deg)
         }[dimension]
 
     def label(self, dimension):
@@ -121,7 +122,7 @@ class UnitSystem:
         L, F, M = self.length, self.force, self.mass
         return {"length": L, "force": F, "mass": M, "stiffness": f"{F}/{L}", "inertia": f"{M}*{L}^2",
                 "acceleration": f"{L}/s^2", "linear_density": f"{M}/{L}", "modulus": f"{F}/{L}^2",
-                "area": f"{L}^2", "dimensionless": ""}[dimension]
+                "area": f"{L}^2", "dimensionless": "", "angle_deg": "deg"}[dimension]
 
     def __repr__(self):
         return f"UnitSystem(length={self.length!r}, force={self.force!r}, mass={self.mass!r})"

@@ -104,6 +104,18 @@ def test_valid_model_loads():
     assert d.provenance["model.gravity"] == "report: standard gravity"
 
 
+def test_a_parameter_with_provenance_is_checked_and_a_direction_does_not_fix_its_dimension():
+    raw = valid_model()
+    raw["member_class"]["strut"]["mass"] = {"value": "$k_strut", "source": "assumed: a mistake"}
+    with pytest.raises(ModelFileError, match="used with dimension 'mass' here and 'stiffness'"):
+        model_from_dict(raw, file=FILE)
+    raw = valid_model()
+    raw["parameters"]["L"] = {"value": 10.0, "source": "assumed: bay length"}
+    raw["truss"][0]["bay_length"] = "$L"
+    raw["truss"][0]["axis"] = ["$L", 0.0, 0.0]  # a direction: a ratio of lengths, any scale
+    assert model_from_dict(raw, file=FILE).parameters["L"].unit == "in"
+
+
 # ------------------------------------------------------------------------------------------------
 # Each kind of bad input -> ModelFileError naming the key
 # ------------------------------------------------------------------------------------------------

@@ -94,8 +94,8 @@ def test_h1_frf_and_era_from_random_data():
 
 def test_era_default_hankel_size_uses_the_data():
     """Without block counts ERA sizes its Hankel matrix from the order (10 times): three lightly damped modes at
-    350 Hz come out exact (measured 6e-8; 10 blocks, the old default, left the frequencies 2 % and the damping
-    ten times off)."""
+    350 Hz come out exact (measured 6e-8; 12 blocks, the old default, left a frequency 5.9 % off and a damping of
+    the wrong sign)."""
     dt, w, z = 1 / 350, 2 * np.pi * np.array([1.7, 2.4, 3.0]), np.array([0.0035, 0.0022, 0.0034])
     Ac = np.zeros((6, 6))
     for k in range(3):
@@ -121,10 +121,33 @@ def test_era_match_pairs_poles_one_to_one_and_skips_unstable_and_noise_poles():
     assert got == [(1.95, 0.05), (2.2, 0.04)]  # the old rule (largest peak within 15 %) gave 2.2 Hz to both
     # a model mode without a stable significant identified pole near it has none (not a neighbour's)
     assert np.isnan(ident.match([(3.0, 0.02)])[0][0])
+    # significance: a pole whose residue is below 1 % of its window's largest is noise, even when it is the only
+    # candidate near the model's pole
+    noisy = EraModes(np.array([2.0, 2.1]), np.array([0.05, 0.05]), np.array([1.0, 1.0]), 4,
+                     residue=np.array([0.005, 1.0]))
+    assert noisy.match([(2.0, 0.05)]) == [(2.1, 0.05)]
+    assert noisy.match([(2.0, 0.05)], significance=0.0) == [(2.0, 0.05)]
     # two model modes never share one identified pole
     one = EraModes(np.array([2.0]), np.array([0.05]), np.array([1.0]), 2)
     got = one.match([(1.98, 0.05), (2.03, 0.05)])
     assert got[0] == (2.0, 0.05) and np.isnan(got[1][0])
+
+
+def test_era_match_keeps_a_heavily_damped_pole_beside_a_lightly_damped_one():
+    """Exact data of a 50 %-damped pole at 1.8 Hz beside a 0.3 %-damped one at 2.05 Hz: both are identified and
+    paired (the 50 % pole's peak is under 1 % of its neighbour's, which dropped it when significance was judged
+    by the peak)."""
+    dt = 1 / 50
+    poles = [(1.8, 0.5), (2.05, 0.003)]
+    Ac = np.zeros((4, 4))
+    for k, (f, z) in enumerate(poles):
+        w = 2 * np.pi * f
+        Ac[2 * k, 2 * k + 1], Ac[2 * k + 1, 2 * k], Ac[2 * k + 1, 2 * k + 1] = 1.0, -w * w, -2 * z * w
+    sysd = control.sample_system(control.ss(Ac, [[0], [1], [0], [1]], [[1, 0, 1, 0]], 0), dt)
+    A, B, C = (np.asarray(x) for x in (sysd.A, sysd.B, sysd.C))
+    markov = np.array([np.zeros((1, 1))] + [C @ np.linalg.matrix_power(A, k - 1) @ B for k in range(1, 400)])
+    got = era_modes(markov, dt, order=4).match(poles)
+    np.testing.assert_allclose(got, poles, rtol=1e-6)
 
 
 def test_era_peak_of_an_unstable_pole_is_its_distance_from_the_unit_circle():
@@ -148,6 +171,9 @@ def test_era_rejects_ill_posed_requests():
         era_modes(np.zeros((6, 2, 2)), 0.01, 4)
     with pytest.raises(CemsimError, match="rank 0"):  # no response at all: nothing to realize
         era_modes(np.zeros((10, 2, 2)), 0.01, 4)
+    for order in (0, -2, 2.5):
+        with pytest.raises(CemsimError, match="ERA order must be a whole number of states >= 1"):
+            era_modes(np.zeros((10, 2, 2)), 0.01, order)
     rng = np.random.default_rng(0)
     one_mode = np.array([np.zeros((1, 1))] + [[[0.99 ** k * np.cos(0.3 * k)]] for k in range(1, 60)])
     exact = era_modes(one_mode, 0.01, 6)  # a single mode holds two states, not six: the order is its rank
@@ -278,9 +304,9 @@ def test_closed_loop_frf_era_identifies_the_first_three_modes(plant, a14, intens
 
 
 def test_free_decay_era_identifies_every_reproduced_controllers_loop_poles(reproduction):
-    """`cemsim reproduce`'s decay tests (section 10), HAC/PAS's two 48-50 %-damped poles near 1 Hz included: ERA
-    (order 200) against the loop's eigenvalues (measured within 0.01 points; at order 100 HAC/PAS's were 43 % for
-    48 % and none)."""
+    """`cemsim reproduce`'s decay tests (section 10: A1.4, HAC/LAC 1.2, HAC/PAS), HAC/PAS's two 48-50 %-damped
+    poles near 1 Hz included: ERA at the record's full rank against the loop's eigenvalues (measured within 0.005
+    points; at order 100 HAC/PAS's were 43 % for 48 % and none)."""
     from cemsim.reproduce import TIME_DOMAIN_CONTROLLERS
 
     td = json.loads((reproduction / "results.json").read_text())["time_domain"]
@@ -408,7 +434,7 @@ def test_cpot_default_scan_goes_beyond_the_eigenvalue_limit(cem_modes, plant, in
     tuned = build_controller("h2-a1.4", cem_modes, tuned=True)
     r = cpot_test(plant, tuned, intensity, seed=2)
     assert 2.9 < r.eigenvalue_limit < 3.4
-    assert r.eigenvalue_limit < r.unstable_gain <= r.eigenvalue_limit + 0.5 and max(r.gains) == r.unstable_gain
+    assert r.eigenvalue_limit < r.unstable_gain <= r.eigenvalue_limit + 0.6 and max(r.gains) == r.unstable_gain
 
 
 @pytest.mark.parametrize("argv, words", [

@@ -249,8 +249,8 @@ class _Reader:
             return value
         if not isinstance(value, list) or len(value) != size:
             self.fail(name, f"must be a list of {size} numbers, not {value!r}")
-        vec = np.array([self.ctx.number(v, f"{self.key(name)}[{i}]", "dimensionless" if unit else dimension)
-                        for i, v in enumerate(value)], float)
+        vec = np.array([self.ctx.number(v, f"{self.key(name)}[{i}]", None if unit else dimension)  # a direction
+                        for i, v in enumerate(value)], float)  # is a ratio of any one dimension: not recorded
         if unit:
             norm = np.linalg.norm(vec)
             if norm == 0:
@@ -303,14 +303,15 @@ class _Context:
             if dimension is not None:
                 used = self.dimensions.setdefault(pname, (dimension, key))
                 if used[0] != dimension:
-                    raise ModelFileError(self.file, key, f"parameter {value!r} is used as a {dimension} here and as "
-                                                         f"a {used[0]} at {used[1]}: one parameter, one dimension")
+                    raise ModelFileError(self.file, key, f"parameter {value!r} is used with dimension {dimension!r} "
+                                                         f"here and {used[0]!r} at {used[1]}: one parameter, one "
+                                                         "dimension")
         elif isinstance(value, dict):
             unknown = set(value) - {"value", "source"}
             if unknown or "value" not in value or "source" not in value:
                 raise ModelFileError(self.file, key, "a number with provenance is {value = ..., source = "
                                                      "\"...\"} and nothing else")
-            x = self.number(value["value"], key)
+            x = self.number(value["value"], key, dimension)
             self.provenance[key] = str(value["source"])
         else:
             raise ModelFileError(self.file, key, f"must be a number, not {value!r}")
@@ -839,7 +840,7 @@ class _Builder:
         elevation = float(np.degrees(np.arcsin(np.clip(direction[2], -1.0, 1.0))))
         mount = elevation
         if accelerometer:
-            mount = r.number("mount_angle_deg", "dimensionless", elevation)
+            mount = r.number("mount_angle_deg", "angle_deg", elevation)
             if not abs(mount) <= 90.0 or abs(abs(mount) - abs(elevation)) > 0.5:  # (up or down alike)
                 r.fail("mount_angle_deg", f"{mount:g} deg disagrees with the direction {list(direction)}, whose "
                                           f"angle from the horizontal plane is {elevation:.1f} deg")

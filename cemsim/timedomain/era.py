@@ -18,10 +18,10 @@ from cemsim.errors import CemsimError
 __all__ = ["EraModes", "era", "era_modes", "frf_markov", "h1_frf"]
 
 #: Default Hankel matrix size of :func:`era`, rows and columns, per state of the order (the usual 5-10). Measured:
-#: three modes of 0.2-0.35 % damping at 350 Hz from exact Markov parameters, order 6: damping within 1e-4 / 6e-8
-#: (relative) with 4 / 10 times the order, 10 blocks (the earlier default) a sign off; two modes from the H1
-#: estimate of a random test: 1.8 / 3.1 % with 10 / 20 times, 16 % with the whole record (the later Markov
-#: parameters are leakage and noise).
+#: three modes of 0.2-0.35 % damping at 350 Hz from exact Markov parameters, order 6: damping within 6e-8
+#: (relative) at 10 times the order, 1.7e-2 at 4 times; 12 blocks (the earlier default) left a frequency 5.9 % off
+#: and a damping of the wrong sign. Two modes from the H1 estimate of a random test: 1.8 / 3.1 % at 10 / 20 times,
+#: 16 % with the whole record (the later Markov parameters are leakage and noise).
 HANKEL_PER_ORDER = 10
 
 
@@ -84,6 +84,8 @@ def era(markov, order, rows=None, cols=None):
     (A, B, C, sigma)
         Realization and the Hankel singular values (to judge the order).
     """
+    if not (isinstance(order, (int, np.integer)) and order >= 1):
+        raise CemsimError(f"ERA order must be a whole number of states >= 1, got {order!r}")
     Y = np.asarray(markov, float)
     if Y.ndim != 3:
         raise CemsimError(f"Markov parameters must have shape (n, p, m), got {Y.shape}")
@@ -125,23 +127,28 @@ class EraModes:
         Natural frequency (Hz) and damping ratio of each mode (zeta < 0: an unstable identified pole).
     peak : ndarray
         The mode's contribution to the peak of the identified responses, ||C v|| ||w B|| / |1 - |z|| (the units
-        of the data): small for computational modes that fit noise.
+        of the data).
     order : int
         The order realized (the one asked for, or the data's rank if that is lower).
+    residue : ndarray, optional
+        ||C v|| ||w B||, the mode's size in the pulse response whatever its damping: small for computational modes
+        that fit noise (what :meth:`match` judges significance by; ``peak`` when not given).
     """
 
     freq_hz: np.ndarray
     zeta: np.ndarray
     peak: np.ndarray
     order: int
+    residue: np.ndarray = None
 
     def match(self, model_modes, window=0.15, significance=0.01):
         """The identified mode for each model mode, one to one: list of (frequency Hz, damping ratio), (nan, nan)
         where none qualifies.
 
         ``model_modes``: (frequency Hz, damping ratio) pairs, e.g. a model's loop poles. Candidates for a model mode
-        are the stable identified modes within ``window`` (relative) of its frequency whose ``peak`` is at least
-        ``significance`` times the largest among them (computational modes that fit noise fall out); of those, the
+        are the stable identified modes within ``window`` (relative) of its frequency whose ``residue`` is at least
+        ``significance`` times the largest among them (computational modes that fit noise fall out; the residue,
+        not the peak, so that a heavily damped mode beside a lightly damped one counts); of those, the
         assignment minimizes the total s-plane distance |s_id - s_model| / |s_model| (scipy's
         ``linear_sum_assignment``), so one identified pole is never reported for two modes and a strong
         neighbour does not win over the pole that sits on the model's.
@@ -158,11 +165,13 @@ class EraModes:
             return w * (-z + 1j * np.sqrt(np.maximum(1.0 - z * z, 0.0)))
 
         s_id = s_plane(self.freq_hz, self.zeta)
+        size = self.peak if self.residue is None else self.residue
         cost = np.full((len(model), self.freq_hz.size), np.inf)
         for i, (f, z) in enumerate(model):
-            near = (np.abs(np.log(self.freq_hz / f)) <= np.log1p(window)) & (self.zeta > 0)
+            # stable: zeta > -1e-9 (an undamped pole of exact data may come out with either sign of round-off)
+            near = (np.abs(np.log(self.freq_hz / f)) <= np.log1p(window)) & (self.zeta > -1e-9)
             if near.any():
-                near &= self.peak >= significance * self.peak[near].max()
+                near &= size >= significance * size[near].max()
             s_m = s_plane(f, z)
             cost[i, near] = np.abs(s_id[near] - s_m) / abs(s_m)
         big = 1e6  # linear_sum_assignment needs finite costs: an impossible pair costs more than any real one
@@ -181,10 +190,10 @@ def era_modes(markov, dt, order, rows=None, cols=None):
     z, V = np.linalg.eig(A)
     W = np.linalg.solve(V, B)
     keep = (np.abs(z) > 0) & (z.imag > 1e-9)
-    z, peak = z[keep], (np.linalg.norm(C @ V, axis=0) * np.linalg.norm(W, axis=1))[keep]
-    peak = peak / np.maximum(np.abs(1.0 - np.abs(z)), 1e-12)  # an unstable pole is not ranked above all others
+    z, residue = z[keep], (np.linalg.norm(C @ V, axis=0) * np.linalg.norm(W, axis=1))[keep]
+    peak = residue / np.maximum(np.abs(1.0 - np.abs(z)), 1e-12)  # an unstable pole is not ranked above all others
     s = np.log(z) / dt
     f = np.abs(s) / (2 * np.pi)
     zeta = -s.real / np.abs(s)
     k = np.argsort(f)
-    return EraModes(f[k], zeta[k], peak[k], int(order))
+    return EraModes(f[k], zeta[k], peak[k], int(order), residue[k])

@@ -322,7 +322,7 @@ def _era_rows(era, model_modes):
 
 @_one_blas_thread
 def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gain=1.0, amplitude_volts=1.0,
-               t_excite_s=7.0, duration_s=20.0, order=200, delay="sample", decimate=7):
+               t_excite_s=7.0, duration_s=20.0, order=300, delay="sample", decimate=7):
     """Free-decay test: sines at ``frequencies_hz`` on all thrusters for ``t_excite_s`` with the loop at ``gain``
     (0: open loop), then the free decay of the accelerometers and LOS outputs for ``duration_s``, identified by ERA
     (the free response y[k] = C A^k x0 is a one-input pulse response) and compared with the loop's poles.
@@ -330,9 +330,11 @@ def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gai
     Parameters
     ----------
     order : int
-        ERA model order. 200: on every shipped controller the first three modes' loop poles are identified to
-        0.01 points of damping (HAC/PAS's two 48-50 %-damped poles near 1 Hz included); at 100 HAC/PAS's are
-        missed (43 % for 48 %, none for the other) while the others still hold to 0.01 points.
+        Most ERA model order. The decay is noise-free, so the default asks for more states than the response holds
+        and ERA keeps the Hankel matrix's numerical rank (185-192 states on the shipped controllers): the exact
+        realization. Measured on all five: the first three loop poles within 0.005 points of damping, HAC/PAS's two
+        48-50 %-damped poles near 1 Hz included. Below the rank HAC/PAS's mode 8 is missed: -0.05 points at 189
+        states, +0.6 at 180, +10 at 150, none at 120.
     decimate : int
         The decay record is decimated by this factor (350 Hz -> 50 Hz) before ERA, by keeping every
         ``decimate``-th sample (the modes identified lie far below the new Nyquist frequency; the record is
@@ -439,7 +441,7 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     era = era_modes(frf_markov(H[:k_max + 1]), 1.0 / (2 * k_max * df), int(order), int(hankel_blocks),
                     int(hankel_blocks))
     rows = _era_rows(era, _model_loop_modes(plant, controller, loop, delay, report_modes))
-    return FrfResult(controller=controller.name, duration_s=duration_s, order=order, modes=rows, f_hz=f, frf=H)
+    return FrfResult(controller=controller.name, duration_s=duration_s, order=era.order, modes=rows, f_hz=f, frf=H)
 
 
 @dataclass(frozen=True)
@@ -463,8 +465,10 @@ def cpot_test(plant, controller, intensity, gains=None, *, duration_s=40.0, dela
     by more than ``growth_limit`` over the record is the time-domain instability (report §3.5: 1.7-1.9).
 
     The eigenvalue limit (spectral radius of the same discrete loop reaching 1, by bisection) is returned beside.
-    ``gains`` default: 1.0 in steps of 0.1 to 0.5 beyond the eigenvalue limit (at least 3.0, at most
-    :data:`CPOT_MAX_GAIN`). ``unstable_gain`` is inf when no scanned gain diverged.
+    ``gains`` default: 1.0 in steps of 0.1 to the first step at least 0.5 beyond the eigenvalue limit (at least
+    3.0, at most :data:`CPOT_MAX_GAIN`; 3.0 when the eigenvalues show no limit up to it). ``unstable_gain`` is inf
+    when no scanned gain diverged, ``eigenvalue_limit`` inf when none was found. A loop unstable at gain 1 is
+    refused.
     """
     from cemsim.control.evaluate import gain_limit
 
@@ -479,9 +483,12 @@ def cpot_test(plant, controller, intensity, gains=None, *, duration_s=40.0, dela
     def stable(k):
         return digital_loop(plant, controller, outputs=(), gain=k, delay=delay).is_stable()
 
+    if not stable(1.0):
+        raise CemsimError(f"the loop of {controller.name} is unstable at its nominal gain 1: no CPOT scan")
     limit = gain_limit(stable, k_max=CPOT_MAX_GAIN if gains is None else max(gains) + 1.0, step=0.05, tol=1e-3)
-    if gains is None:  # 1.0, 1.1, ... to 0.5 beyond the eigenvalue limit (a loop just past it grows slowly)
-        top = min(CPOT_MAX_GAIN, max(3.0, limit + 0.5)) if math.isfinite(limit) else CPOT_MAX_GAIN
+    if gains is None:  # 1.0, 1.1, ... to the first step 0.5 or more beyond the eigenvalue limit (a loop just past
+        # it grows slowly); to 3.0 when the eigenvalues show no limit up to CPOT_MAX_GAIN
+        top = min(CPOT_MAX_GAIN, max(3.0, math.ceil(10 * (limit + 0.5) - 1e-9) / 10)) if math.isfinite(limit) else 3.0
         gains = list(np.round(np.arange(1.0, top + 0.05, 0.1), 6))
     growth, unstable = [], math.inf
     d = None
