@@ -330,7 +330,7 @@ def decay_test(plant, controller, frequencies_hz, report_modes=(7, 8, 9), *, gai
     Parameters
     ----------
     order : int
-        Most ERA model order. The decay is noise-free, so the default asks for more states than the response holds
+        The most states ERA may keep. The decay is noise-free, so the default asks for more than the response holds
         and ERA keeps the Hankel matrix's numerical rank (185-192 states on the shipped controllers): the exact
         realization. Measured on all five: the first three loop poles within 0.005 points of damping, HAC/PAS's two
         48-50 %-damped poles near 1 Hz included. Below the rank HAC/PAS's mode 8 is missed: -0.05 points at 189
