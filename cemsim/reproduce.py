@@ -119,6 +119,14 @@ def _energy_section(modes, matches):
         top = sorted(col, key=col.get, reverse=True)[:3]
         lines.append(f"- report mode {label} (cemsim {p}): largest groups " +
                      ", ".join(f"{g} {col[g]:.1f} %" for g in top))
+    # the largest disagreements, said plainly (the report's model is P2090992, the Table 2.1 FEM P2032993)
+    gaps = sorted(((abs(o - r), g, m, r, o) for g, v in out.items()
+                   for m, r, o in zip((10, 11, 20), v["report"], v["cemsim"]) if o is not None), reverse=True)[:3]
+    if gaps:
+        lines.append("- largest differences from Table 4.7: " + "; ".join(
+            f"mode {m} {g} {o:.2f} % against {r:.2f} %" for _, g, m, r, o in gaps)
+            + " (this reconstruction distributes the torsion and the aft-end bending differently; section 4 shows "
+              "what that does to the added damping)")
     return lines, out
 
 
@@ -128,7 +136,9 @@ def _damping_section(structure):
 
     kip = 4448.2216152605 / 0.0254
     lines = ["", "## 3. Damper properties: design equations vs Table 4.10 (70 °F)", "",
-             "Design = eqs. 4.20-4.44 with the DYAD 606 law back-fitted to Tables 4.10 and 4.4 (`dampers/`). "
+             "Design = eqs. 4.20-4.44 with the DYAD 606 law back-fitted to Tables 4.10 and 4.4 (`dampers/`), so "
+             "the ratios are the fit's residuals, not an independent check (Phase 1 band 3 is the Table 4.4 fit "
+             "point: 1.000). "
              "k in kip/in.", "",
              "| type | band | ref Hz | design k | Table 4.10 k | ratio | design eta | Table 4.10 eta | ratio |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -181,6 +191,7 @@ def _crosscheck_section(structure):
              "(acceptance: within 2 %, for the undamped and the complex-mode damped plant; the real modes with MSE "
              "damping are the report's approximation of the damped structure, and their error is the "
              "approximation's, not held to it).", "",
+             "The residual is ||modal - direct|| / ||direct|| over 0.05-10 Hz (dimensionless).", "",
              "| case | peaks compared | max peak error | residual, all modes < 30 Hz |", "|---|---|---|---|"]
     out = {}
     for key, kwargs, label in (("undamped", {}, "undamped"),
@@ -207,13 +218,16 @@ def _openloop_section(structure, modes, damped_identified):
              f"band-pass on equal-intensity thruster commands; the intensity is calibrated once on "
              f"{r['calibration']}. "
              + (f"The undamped {', '.join(r['fitted_ratios'])} are fitted: the model is calibrated to their Table 3.1 "
-                "ratios to oss1x (weight 0.03 inside a factor 1.5; models/README.md). The damped column is a "
+                "ratios to oss1x (weight 0.03 inside a factor 1.5; models/README.md), loosely: the fit leaves oss1y "
+                f"and oss4y {r['ratio_to_table_3_1']['oss1y']:.2f} and {r['ratio_to_table_3_1']['oss4y']:.2f} times "
+                "Table 3.1 (a tighter fit moves Table 2.1 modes out of tolerance), so every y reduction that follows "
+                "starts from a y open loop above the report's. The damped column is a "
                 "prediction. " if r["fitted_ratios"] else "Every other number is a prediction. ")
              + "Damped: the banded MSE damping of phase2_60 (measured properties) added to Table 2.1's identified "
                "inherent damping, at the identified-corrected frequencies (the undamped column's basis, so the "
                "reduction compares like with like). Beside it, as a second route, the damped model with Table 2.3's "
                "identified frequencies and damping (the report's model of the damped article after its test).", "",
-             "| output | cemsim | Table 3.1 predicted | ratio | Table 3.1 measured | cemsim damped | "
+             "| output (arc-sec) | cemsim | Table 3.1 predicted | ratio | Table 3.1 measured | cemsim damped | "
              "with Table 2.3 ID | Table 4.17 predicted | ratio | Table 4.17 measured |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     d = r["damped"]
@@ -240,6 +254,22 @@ def _design_section(structure, modes, progress=None):
             progress(name)
         controllers[name] = build_controller(name, modes)
         results[name] = evaluate_controller(controllers[name], structure, modes=modes)
+    # control effort against the report's predicted RMS commands
+    effort = [(name, j, v / ref_v) for name, r in results.items()
+              for j, (v, ref_v) in enumerate(zip(r.rms_volts, (r.report or {}).get("predicted_volts") or []))
+              if ref_v > 0]
+    top_v = max(max(r.rms_volts) for r in results.values())
+    if effort:
+        worst = max(effort, key=lambda e: e[2])
+        effort_text = (f"The thruster commands are {min(e[2] for e in effort):.1f}-{worst[2]:.0f} times the report's "
+                       f"predicted RMS (largest: {worst[0]} thruster {worst[1] + 1}, "
+                       f"{results[worst[0]].rms_volts[worst[1]]:.3f} V against "
+                       f"{results[worst[0]].report['predicted_volts'][worst[1]]:.3f} V; for A1.4 90-99 % of each "
+                       "command's variance lies at 1-3.5 Hz, on modes 7-9): a sign "
+                       "that this reconstruction's assumed thruster stations (corner nodes; Fig. 2.3 is not available) "
+                       "give the controllers less authority than LaRC's model. ")
+    else:
+        effort_text = ""
     lines = ["", "## 7. Controllers on the full evaluation plant (§3.3.4, §3.4.4, §4.6.2; Tables 3.2-3.7, 4.18)", "",
              "Each controller is synthesized from its specification file (models/controllers/) by frequency-shaped "
              "H2 (slycot sb10hd, cross-checked against two Riccati equations) on the 9-mode design model "
@@ -247,8 +277,13 @@ def _design_section(structure, modes, progress=None):
              "evaluated on all modes below 30 Hz with actuator/sensor dynamics and delay (HAC/PAS on the damped "
              "plant). Requirements of §3.1.2: sigma_min(I + L) >= 0.5 at inputs and outputs (0-4 Hz), roll-off "
              ">= 10 dB (HAC/LAC at the HAC loop; HAC/PAS beyond 5.5 Hz as the report relaxed it), +-15 % modal "
-             "frequency stability, controller stable, <= 60 states. Reductions are from the undamped open loop. The "
-             "weights are the report's as printed; section 9 has them tuned for this model, and the LVF loops.",
+             "frequency stability, controller stable, <= 60 states. Roll-off is -20 log10 of the peak sigma_max(L) "
+             "from 5 Hz to the Nyquist frequency (the small-gain form of eq. 3.13; negative where the loop gain "
+             "exceeds 1 there). Reductions are from the undamped open loop. The weights are the report's as printed; "
+             "section 9 has them tuned for this model, and the LVF loops. GM: at the plant inputs. " + effort_text
+             + "The requirement checked is the issue's RMS below 10 V; the report's limit is on the absolute command "
+             f"(10 V), which a Gaussian command of the largest RMS here ({top_v:.2f} V) reaches at "
+             f"{10.0 / top_v:.1f} sigma (the peak of a 120-s record at 350 Hz is about 4.2 sigma).",
              "", "| controller | states (report) | sigma_min in / out | GM in dB (report) | roll-off dB (report) | "
              "CPOT (report) | closed loop | LOS red. x / y % (report pred.) | max RMS V (report pred.) | "
              "requirements failed |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -290,7 +325,12 @@ def _design_section(structure, modes, progress=None):
             cells.append(f"{ours:.1f}, {num(pred, '{:.1f}')}, {num(ratio)}, {num(meas, '{:.1f}')}")
         lines.append(f"| {k} | {results['h2-a1.4'].open_loop_arcsec[k]:.1f} | " + " | ".join(cells) + " |")
     lines += ["", "Closed-loop damping (%) of the dominant modes beside Table 3.7 (A1.4, HAC/LAC 1.2) and §4.6.2 "
-              "(HAC/PAS, first three modes):", "",
+              "(HAC/PAS, first three modes): the continuous loop with the Padé delay (section 10's ERA values are "
+              "of the 350 Hz digital loop, so they differ slightly). Each loop pole is matched to a structural mode "
+              "by its eigenvector; a pole that shares its mode with others is marked with its share (below 0.8) "
+              "and is a looser comparison (e.g. HAC/PAS's poles of modes 7 and 8 sit at "
+              + " and ".join(f"{results['hacpas-1.6.1.2'].closed_loop_frequency_hz.get(m, math.nan):.2f}"
+                             for m in ("7", "8")) + " Hz).", "",
               "| report mode | " + " | ".join(n for n, _ in CONTROLLERS) + " |", "|---|" + "---|" * len(CONTROLLERS)]
     modes_listed = sorted({int(m) for r in results.values() for m in r.closed_loop_damping_pct}, key=int)
     for m in modes_listed:
@@ -299,7 +339,9 @@ def _design_section(structure, modes, progress=None):
             r = results[name]
             ours = r.closed_loop_damping_pct.get(str(m))
             ref = ((r.report or {}).get("closed_loop_damping_pct") or {}).get(str(m))
-            cells.append(f"{num(ours)}" + (f" ({ref})" if ref is not None else ""))
+            share = r.closed_loop_match_share.get(str(m), 1.0)
+            cells.append(f"{num(ours)}" + (f" ({ref})" if ref is not None else "")
+                         + (f" [share {share:.2f}]" if share < 0.8 else ""))
         lines.append(f"| {m} | " + " | ".join(cells) + " |")
     a14 = results["h2-a1.4"]
     cl = a14.los_mode_shares.get("closed_loop") or {}
@@ -493,7 +535,7 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
     results["fullsim"] = {"duration_s": 2.0, "errors": err, "real_time_factor": full.info["real_time_factor"]}
     lines += ["", f"Full exudyn model (nonlinear, generalized-alpha at h = 1/{1 / full.info['step_size_s']:.0f} s) "
               "against the reduced modal model (modes below 30 Hz), open loop, 2 s of 0-10 Hz random thruster "
-              "forces (1 N RMS each), relative RMS error of "
+              "forces (1 N = 0.225 lbf RMS each), relative RMS error of "
               f"the difference below 10 Hz: accelerometers max {100 * max(acc):.2f} % (median "
               f"{100 * float(np.median(acc)):.2f} %), LOS max {100 * max(los):.2f} %; full-model real-time factor "
               f"{full.info['real_time_factor']:.2f}. 10 s runs, closed loop and the convergence with the step and "
@@ -517,7 +559,7 @@ def _whatif_section(structure, modes, intensity):
              "1-10 Hz thruster disturbance, both on Table 2.1's identified values (the damped modes take the "
              "identified inherent damping plus their MSE added damping; `cemsim whatif groups`; `--workers N` runs "
              "it on a dask cluster).", "",
-             "| case | dampers | " + " | ".join(f"mode {m} %" for m in DOMINANT) + " | LOS red. x / y % |",
+             "| case | dampers | " + " | ".join(f"mode {m} added %" for m in DOMINANT) + " | LOS red. x / y % |",
              "|---|---|" + "---|" * len(DOMINANT) + "---|"]
     for c in result.cases:
         z = " | ".join(f"{c['added_damping_pct'].get(str(m), float('nan')):.2f}" for m in DOMINANT)
@@ -563,8 +605,9 @@ def _sensitivity_section(definition, out):
                   f"base model's {100 * b['reduction_y']:.1f} % {'meets' if b['reduction_y'] >= 0.6 else 'misses'} "
                   "it): no single tuned parameter, "
                   f"within {100 * result.step:g} %, moves it by more than "
-                  f"{100 * max(hi - b['reduction_y'], b['reduction_y'] - lo):.1f} points. Section 7 shows what holds "
-                  "it: the y LOS that report modes 10 and 20, undamped by A1.4, carry at the gimbals."]
+                  f"{100 * max(hi - b['reduction_y'], b['reduction_y'] - lo):.2f} points. Section 7 shows what holds "
+                  "it: at OSS #1 y, the output furthest behind, the y LOS that report modes 10 and 20, undamped by "
+                  "A1.4, carry at gimbal 1."]
     else:
         lines += ["", f"A1.4 could not be evaluated on the base model: {b.get('error', 'unstable loop')}."]
     try:

@@ -96,9 +96,10 @@ def test_two_dof_mse_first_order_accurate_for_light_nonproportional_damping(tmp_
         lam = analytic(K1, K2 * (1 + 1j * eta))
         exact = 100 * lam.imag / (2 * lam.real)
         errors.append(np.max(np.abs(mse / exact - 1)))
-    # MSE is the first-order perturbation: its relative error shrinks with eta (at least linearly)
+    # MSE is the first-order perturbation of Im(lambda), which has no eta^2 term: its relative error goes as
+    # eta^2 (measured slope 2.00; a first-order error in the formula would give 1)
     slope = np.polyfit(np.log([0.02, 0.04, 0.08]), np.log(errors), 1)[0]
-    assert errors[0] < 1e-3 and slope > 0.9
+    assert errors[0] < 1e-3 and slope > 1.8
 
 
 @pytest.fixture(scope="module")

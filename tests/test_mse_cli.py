@@ -68,3 +68,20 @@ def test_groups_shares_of_pitch_second_bending(capsys):
     groups = out["groups"]["10"]["groups"]
     assert 95.0 < sum(groups.values()) < 105.0
     assert max(groups, key=groups.get) == "Main Truss,42 Bays,Longerons"  # Table 4.7: 62.35 %
+
+
+def test_design_properties_with_the_exact_check(capsys):
+    """The design-equation properties through the exact complex-mode check (it stopped at the first suspension
+    mode, 0.13 Hz, below the VEM law's 0.5 Hz; those modes now take the law's lowest-frequency values). The
+    pendulum and bounce modes carry next to no added damping; the roll and the first elastic modes stand within a
+    factor 1.5 of Table 4.11 (the report's prediction with design properties; measured 0.83-1.21), and the exact
+    complex modes within 15 % of MSE (measured <= 12 %)."""
+    assert main(["mse", "--properties", "design", "--json"]) == 0
+    paired = _paired(json.loads(capsys.readouterr().out))
+    for k in (1, 2, 3, 4, 5):
+        assert paired[k]["freq_hz"] < 0.5
+        assert 0.0 <= paired[k]["exact_damping_pct"] < 0.02 and paired[k]["added_damping_pct"] < 0.02
+    for k in (6, 7, 8, 9, 10, 11):
+        m = paired[k]
+        assert 1 / 1.5 <= m["added_damping_pct"] / m["report"]["added_damping_pct"] <= 1.5, k
+        assert m["exact_damping_pct"] == pytest.approx(m["added_damping_pct"], rel=0.15), k

@@ -100,7 +100,9 @@ class ConstantProperties:
 
 class DesignProperties:
     """Properties from the damper design equations (eqs. 4.20-4.44) and the VEM law at a temperature:
-    at a band, the value at its reference frequency; at any frequency, the value there."""
+    at a band, the value at its reference frequency; at any frequency, the value there, within the law's frequency
+    range (outside it, at its nearer end: the suspension modes at 0.13-0.3 Hz, whose damper strain energy is
+    negligible, take the 0.5-Hz values, as :class:`BandProperties` holds its lowest band's)."""
 
     def __init__(self, temperature_F=70.0, law=None, types=None):
         from cemsim.damping.design import load_damper_types
@@ -119,6 +121,8 @@ class DesignProperties:
     def at_frequency(self, damper_type, f_hz):
         from cemsim.damping.design import damper_properties
 
+        lo, hi = self.law.frequency_range_hz
+        f_hz = min(max(float(f_hz), lo), hi)
         k, eta = damper_properties(self.types[damper_type], self.law, f_hz, self.temperature_F)
         return float(k), float(eta)
 
