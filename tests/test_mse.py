@@ -138,10 +138,33 @@ def test_exact_check_within_ten_percent_below_five_percent(cem_mse):
     structure, result, props = cem_mse
     exact = exact_damping(structure, result, props)
     mse = result.added_damping_pct
-    light = (mse > 0.3) & (mse < 5.0) & exact.resolved
+    # MSE is the first-order perturbation: valid where the dampers couple a mode weakly to the others, i.e.
+    # |phi_i^T K_I phi_j| / |omega_i^2 - omega_j^2| small. Two pairs are strongly coupled (measured 0.55: the
+    # 12.31 / 12.44 Hz truss modes among the cable modes, exact 0.09 / 1.26 % against MSE 0.30 / 1.06 %, as a
+    # dense complex eigensolve gives too; 0.40: the 25.4-25.5 Hz pair); the others are below 0.13 and held to 10 %.
+    from cemsim.structure.assembly import axial_stiffness_matrix
+
+    f = result.freq_hz
+    phi = np.column_stack([result.mode_shape(r) for r in result.rows])
+    lam = (2 * np.pi * f) ** 2
+    coupling = np.zeros(f.size)
+    for i in range(f.size):
+        k_eta = np.array([np.prod(props.at_frequency(t, f[i])) for t in result.damper_types])
+        c = phi.T @ (axial_stiffness_matrix(structure.layout, structure.xyz, result.damper_index, k_eta) @ phi[:, i])
+        apart = np.abs(lam - lam[i])
+        apart[i] = np.inf
+        coupling[i] = np.max(np.abs(c) / apart)
+    light = (mse > 0.3) & (mse < 5.0) & exact.resolved & (coupling < 0.3)
     assert light.sum() >= 10
     np.testing.assert_array_less(np.abs(exact.damping_pct[light] / mse[light] - 1.0), 0.10)
     np.testing.assert_allclose(exact.freq_hz[light], result.freq_hz[light], rtol=0.03)
+    # one complex mode per MSE mode, also in the 12.3-12.4 Hz cluster of cable modes beside two damped truss
+    # modes, where an inverse iteration from a real shift gave the 0.09 % mode for both; each resolved mode has its
+    # own eigenvalue, and at most one mode (a mixture) stays unresolved
+    lam = exact.eigenvalues[exact.resolved]
+    gaps = np.abs(lam[:, None] - lam[None, :]) / np.abs(lam)[:, None] + np.eye(lam.size)
+    assert gaps.min() > 1e-7
+    assert (~exact.resolved).sum() <= 1
 
 
 def test_fast_band_stiffness_swap_matches_a_full_rebuild():

@@ -5,7 +5,8 @@ evaluated at the mode's own frequency, the complex eigenproblem
 
     (K_R + i K_I) phi = lambda M phi,   K_R = K_e + K_g with the dampers at k(f), K_I = sum eta k(f) n n^T
 
-is solved near the mode, and the frequency is updated until it is self-consistent. With
+is solved near the mode (shift-invert, a few eigenpairs around MSE's complex eigenvalue; the one whose shape is
+the MSE mode's is followed), and the frequency is updated until it is self-consistent. With
 lambda = omega^2 (1 + i eta_mode) the equivalent viscous damping ratio is zeta = Im(lambda) / (2 Re(lambda))
 and the natural frequency sqrt(Re lambda) / 2 pi. MSE (eq. 4.19) is the first-order perturbation of this
 problem about the real modes; the two agree when the damping is light and the modes well separated.
@@ -24,6 +25,13 @@ from cemsim.structure.assembly import axial_stiffness_matrix
 __all__ = ["ExactDamping", "exact_damping"]
 
 _TWO_PI = 2.0 * np.pi
+#: eigenpairs found near each mode's eigenvalue at every step of the exact check (the cluster it may sit in)
+_NEAR = 6
+
+
+def _real_shape(vec):
+    """The real shape of a complex mode: rotated so that its largest component is real."""
+    return np.real(vec * np.exp(-1j * np.angle(vec[np.argmax(abs(vec))])))
 
 
 @dataclass(frozen=True)
@@ -87,32 +95,35 @@ def exact_damping(structure, result, properties, indices=None, tolerance=1e-6, m
             lams.append(complex((_TWO_PI * f) ** 2))
             vecs.append(phi_ref.astype(complex))
             continue
-        # Rayleigh-quotient iteration on the complex-symmetric pencil (unconjugated products), with the
-        # dampers' complex stiffness re-evaluated at the current frequency each step
-        vec = phi_ref.astype(complex)
-        lam = complex((_TWO_PI * f) ** 2)
-        converged, n_it = False, 0
+        # shift-invert eigenpairs of the complex-symmetric pencil near the current eigenvalue, the dampers'
+        # complex stiffness re-evaluated at the current frequency each step; of the NEAR eigenpairs found, the
+        # one whose shape is the MSE mode's (largest MAC) is followed, so that in a cluster of close modes each
+        # MSE mode keeps its own complex mode (a single inverse iteration could fall onto a neighbour)
+        # start at MSE's own complex eigenvalue omega^2 (1 + 2 i zeta): a heavily damped mode lies far off the
+        # real axis, where a real shift would find the lightly damped neighbours first
+        lam = complex((_TWO_PI * f) ** 2) * (1.0 + 2j * row["added_damping_pct"] / 100.0)
+        converged, n_it, vec, best_mac = False, 0, phi_ref.astype(complex), 0.0
         while not converged and n_it < max_iterations:
             n_it += 1
             props = np.array([properties.at_frequency(t, f) for t in types])
             k_complex = props[:, 0] * (1.0 + 1j * props[:, 1])
             K = (K0 + axial_stiffness_matrix(structure.layout, structure.xyz, idx, k_complex, dtype=complex)).tocsc()
             lu = spla.splu((K - lam * M).tocsc())
-            for _ in range(2):
-                vec = lu.solve(M @ vec)
-                vec /= np.sqrt(vec @ (M @ vec))
+            op = spla.LinearOperator(M.shape, matvec=lambda x, lu=lu: lu.solve(M @ x), dtype=complex)
+            nu, V = spla.eigs(op, k=min(_NEAR, M.shape[0] - 2), which="LM", v0=vec)
+            shapes = [_real_shape(V[:, j]) for j in range(V.shape[1])]
+            macs_j = [float(mac(phi_ref, shape, M)[0, 0]) for shape in shapes]
+            j = int(np.argmax(macs_j))
+            vec, best_mac = V[:, j] / np.sqrt(V[:, j] @ (M @ V[:, j])), macs_j[j]
             lam_new = (vec @ (K @ vec)) / (vec @ (M @ vec))
             f_new = np.sqrt(max(lam_new.real, 0.0)) / _TWO_PI
             converged = abs(f_new - f) <= tolerance * f and abs(lam_new - lam) <= tolerance * abs(lam)
             lam, f = lam_new, f_new
-        real = np.real(vec * np.exp(-1j * np.angle(vec[np.argmax(abs(vec))])))
-        m = [float(mac(phi_ref, real, M)[0, 0])]
-        best = 0
         freq.append(f)
         lams.append(lam)
-        vecs.append(vec / np.sqrt(vec @ (M @ vec)))
+        vecs.append(vec)
         zeta.append(100.0 * lam.imag / (2.0 * lam.real))
         its.append(n_it)
-        macs.append(float(m[best]))
+        macs.append(best_mac)
     return ExactDamping(np.array(freq), np.array(zeta), np.array(its), np.array(macs), np.array(lams),
                         np.column_stack(vecs) if vecs else np.zeros((M.shape[0], 0), complex))
