@@ -101,8 +101,9 @@ class ConstantProperties:
 class DesignProperties:
     """Properties from the damper design equations (eqs. 4.20-4.44) and the VEM law at a temperature:
     at a band, the value at its reference frequency; at any frequency, the value there, within the law's frequency
-    range (outside it, at its nearer end: the suspension modes at 0.13-0.3 Hz, whose damper strain energy is
-    negligible, take the 0.5-Hz values, as :class:`BandProperties` holds its lowest band's)."""
+    range (outside it, at its nearer end: the suspension modes at 0.13-0.3 Hz, whose dampers take little strain
+    energy (the roll mode, 0.2 % added damping, the most), take the 0.5-Hz values, as :class:`BandProperties`
+    holds its lowest band's)."""
 
     def __init__(self, temperature_F=70.0, law=None, types=None):
         from cemsim.damping.design import load_damper_types
