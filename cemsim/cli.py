@@ -11,11 +11,10 @@ import argparse
 import contextlib
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
-from cemsim.errors import CemsimError
+from cemsim.errors import CemsimError, check_writable
 
 __all__ = ["main"]
 
@@ -603,13 +602,6 @@ def _openloop(args):
     return 0
 
 
-def _check_writable(path):
-    """Fail early (before a long run) when ``path`` cannot be written."""
-    p = Path(path)
-    if p.is_dir() or not p.parent.exists() or not os.access(p.parent, os.W_OK):
-        raise CemsimError(f"cannot write {path}: {'a directory' if p.is_dir() else 'no writable folder'}")
-
-
 def _design(args):
 
     from cemsim.control import build_controller, controller_kind
@@ -644,12 +636,12 @@ def _design(args):
     if args.save_spec:
         if Path(args.save_spec).suffix != ".toml":
             raise CemsimError(f"--save-spec writes a TOML specification: give a .toml path, not {args.save_spec}")
-        _check_writable(args.save_spec)
+        check_writable(args.save_spec)
     if args.save:
         if Path(args.save).suffix != ".npz":
             raise CemsimError(f"--save writes the controller as .npz (simulate and record read it): give a .npz "
                               f"path, not {args.save}")
-        _check_writable(args.save)
+        check_writable(args.save)
     structure = build_structure(args.model)
     modes = solve_modes(structure)
     extra, text = {}, []
@@ -885,7 +877,7 @@ def _sensitivity(args):
         from cemsim.viz.plots import check_image_path
 
         check_image_path(args.plot)
-        _check_writable(args.plot)
+        check_writable(args.plot)
     names = None
     if args.parameters is not None:
         names = _comma_items(args.parameters, "--parameters", "parameter names",

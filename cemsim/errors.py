@@ -22,3 +22,14 @@ class ModelFileError(CemsimError, ValueError):
 
 class StructureError(CemsimError, ValueError):
     """The structure is ill-posed: not supported, static equilibrium not found, singular stiffness."""
+
+
+def check_writable(path):
+    """Raise :class:`CemsimError` unless a file can be written at ``path``: not a folder, in an existing writable
+    folder (a mistyped folder is not created). Callers check before a long run."""
+    import os
+    from pathlib import Path
+
+    p = Path(path)
+    if p.is_dir() or not p.parent.is_dir() or not os.access(p.parent, os.W_OK):
+        raise CemsimError(f"cannot write {path}: {'a directory' if p.is_dir() else 'no writable folder'}")

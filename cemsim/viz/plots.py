@@ -27,13 +27,9 @@ def _pyplot():
 def check_image_path(out):
     """Raise :class:`~cemsim.errors.CemsimError` unless ``out`` has an image suffix matplotlib can write and lies
     in an existing, writable folder (as every other file cemsim writes: a mistyped folder is not created)."""
-    import os
+    from cemsim.errors import CemsimError, check_writable
 
-    from cemsim.errors import CemsimError
-
-    p = Path(out)
-    if p.is_dir() or not p.parent.is_dir() or not os.access(p.parent, os.W_OK):
-        raise CemsimError(f"cannot write {out}: {'a directory' if p.is_dir() else 'no writable folder'}")
+    check_writable(out)
 
     plt = _pyplot()
     fig = plt.figure()

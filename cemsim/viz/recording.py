@@ -70,15 +70,12 @@ def _mcap():
 
 def check_mcap_path(path):
     """Raise :class:`~cemsim.errors.CemsimError` unless ``path`` ends in .mcap and its folder is writable."""
-    import os
-
-    from cemsim.errors import CemsimError
+    from cemsim.errors import CemsimError, check_writable
 
     p = Path(path)
     if p.suffix.lower() != ".mcap":
         raise CemsimError(f"{path}: a recording must end in .mcap")
-    if p.is_dir() or not p.parent.exists() or not os.access(p.parent, os.W_OK):
-        raise CemsimError(f"cannot write {path}: {'a directory' if p.is_dir() else 'no writable folder'}")
+    check_writable(p)
     return p
 
 

@@ -95,17 +95,14 @@ def check_scene_path(out):
 
     Returns the suffix (``".html"`` or ``".glb"``).
     """
-    import os
-
-    from cemsim.errors import CemsimError
+    from cemsim.errors import CemsimError, check_writable
 
     p = Path(out)
     suffix = p.suffix.lower()
     if suffix not in SCENE_SUFFIXES:
         raise CemsimError(f"{out}: cannot write a 3D scene of type {suffix or '(none)'!r}; use .html (animated mode "
                           "shapes, offline meshcat page) or .glb (glTF mesh)")
-    if p.is_dir() or not p.parent.exists() or not os.access(p.parent, os.W_OK):
-        raise CemsimError(f"cannot write {out}: {'a directory' if p.is_dir() else 'no writable folder'}")
+    check_writable(p)
     return suffix
 
 
