@@ -429,7 +429,6 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     loop = digital_loop(plant, controller, outputs=(), gain=gain, delay=delay)
     if not loop.is_stable():
         raise CemsimError(f"the closed loop of {controller.name} is unstable: no FRF test")
-    dt = loop.dt
     n = int(round(duration_s / dt))
     d, _ = _disturbance(n, dt, intensity, band_hz, 4, seed)
     Y, _ = loop.simulate(d)
@@ -483,9 +482,9 @@ def cpot_test(plant, controller, intensity, gains=None, *, duration_s=40.0, dela
     def stable(k):
         return digital_loop(plant, controller, outputs=(), gain=k, delay=delay).is_stable()
 
-    if not stable(1.0):
-        raise CemsimError(f"the loop of {controller.name} is unstable at its nominal gain 1: no CPOT scan")
     limit = gain_limit(stable, k_max=CPOT_MAX_GAIN if gains is None else max(gains) + 1.0, step=0.05, tol=1e-3)
+    if limit <= 1.0:  # gain_limit's answer for a loop unstable at gain 1 (it checks that first)
+        raise CemsimError(f"the loop of {controller.name} is unstable at its nominal gain 1: no CPOT scan")
     if gains is None:  # 1.0, 1.1, ... to the first step 0.5 or more beyond the eigenvalue limit (a loop just past
         # it grows slowly); to 3.0 when the eigenvalues show no limit up to CPOT_MAX_GAIN
         top = min(CPOT_MAX_GAIN, max(3.0, math.ceil(10 * (limit + 0.5) - 1e-9) / 10)) if math.isfinite(limit) else 3.0
