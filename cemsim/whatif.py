@@ -115,13 +115,7 @@ def _named_modes(modes):
 def run_case(structure, modes, case, intensity, filter_order=4):
     """Evaluate one case (banded MSE + open-loop covariance); a JSON-ready dict."""
     from cemsim.openloop import _los_rms
-    from cemsim.plant.build import (
-        DEFAULT_DAMPING,
-        build_plant,
-        damped_modal_data,
-        inherent_damped_overrides,
-        track_modes,
-    )
+    from cemsim.plant.build import DEFAULT_DAMPING, damped_modal_data, damped_plant, track_modes
 
     freq, zeta, phi = damped_modal_data(structure, case.layout, case.properties)
     tracked, tracking_mac = track_modes(structure, phi, modes, return_mac=True)
@@ -130,9 +124,8 @@ def run_case(structure, modes, case, intensity, filter_order=4):
     added = {str(named[int(i)]): 100.0 * float(mse_added[j]) for j, i in enumerate(tracked)
              if named.get(int(i)) in DOMINANT}
     # on the undamped reference's basis (Table 2.1 identified, open_loop_rms): inherent + added damping
-    overrides = inherent_damped_overrides(structure, freq, mse_added, phi, modes, tracked=(tracked, tracking_mac))
-    plant = build_plant(structure, freq, zeta, phi, overrides={o["mode"]: (o["freq_hz"], o["zeta"]) for o in overrides},
-                        source=f"what-if {case.label}")
+    plant = damped_plant(structure, case.layout, properties=case.properties, undamped_modes=modes, inherent=True,
+                         modal_data=(freq, zeta, phi), tracked=(tracked, tracking_mac), source=f"what-if {case.label}")
     rms = _los_rms(plant, intensity, filter_order)
     return {"label": case.label, "layout": case.layout.name, "dampers": len(case.layout.members),
             "properties": case.properties.name, "added_damping_pct": added, "rms_arcsec": rms}

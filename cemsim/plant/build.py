@@ -426,7 +426,7 @@ def inherent_damped_overrides(structure, freq_hz, added, phi, undamped_modes=Non
 
 
 def damped_plant(structure, layout="phase2_60", identified=False, properties="measured", undamped_modes=None,
-                 inherent=False, **options):
+                 inherent=False, modal_data=None, tracked=None, source=None, **options):
     """The damped plant (banded MSE modes of ``layout``, zeta = 0.1 % + MSE at the FEM frequencies).
 
     With ``identified``, Table 2.3 on the elastic modes and Table 2.1 on the rigid-body modes
@@ -434,19 +434,21 @@ def damped_plant(structure, layout="phase2_60", identified=False, properties="me
     With ``inherent``, Table 2.1's identified damping plus the MSE added damping, at the FEM frequencies
     corrected by Table 2.1's ratios (:func:`inherent_damped_overrides`: the prediction on the undamped
     identified plant's basis). ``undamped_modes`` are the structure's undamped modes, solved when not given.
+    ``modal_data`` (freq, zeta, phi of :func:`damped_modal_data`) and ``tracked`` (of :func:`track_modes` with
+    ``return_mac``), when the caller has them already; ``source``, the plant's label.
     """
     if identified and inherent:
         raise CemsimError("damped_plant: choose identified (Table 2.3) or inherent (Table 2.1 + MSE), not both")
-    freq, zeta, phi = damped_modal_data(structure, layout, properties)
+    freq, zeta, phi = damped_modal_data(structure, layout, properties) if modal_data is None else modal_data
     if identified:
         overrides, tag = damped_identified_overrides(structure, freq, phi, undamped_modes), " (Table 2.3 ID)"
     elif inherent:
-        overrides = inherent_damped_overrides(structure, freq, zeta - DEFAULT_DAMPING, phi, undamped_modes)
+        overrides = inherent_damped_overrides(structure, freq, zeta - DEFAULT_DAMPING, phi, undamped_modes, tracked)
         tag = " (Table 2.1 ID inherent + MSE)"
     else:
         overrides, tag = [], ""
     plant = build_plant(structure, freq, zeta, phi, overrides={o["mode"]: (o["freq_hz"], o["zeta"]) for o in overrides},
-                        source=f"{structure.name} damped {getattr(layout, 'name', layout)}{tag}", **options)
+                        source=source or f"{structure.name} damped {getattr(layout, 'name', layout)}{tag}", **options)
     return _annotate(plant, overrides)
 
 
