@@ -22,6 +22,8 @@ g cos(alpha_j) phi_ij xi_i (eq. 2.5; |g_hat x u| = cos alpha for the mount angle
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import scipy.optimize as so
 
@@ -29,7 +31,8 @@ from cemsim.errors import CemsimError
 from cemsim.plant.blocks import SAMPLE_RATE_HZ, bessel_filter, thruster_gains_si
 from cemsim.plant.model import OSS_GIMBALS, ModalPlant
 
-__all__ = ["DEFAULT_DAMPING", "TABLE_2_1_IDENTIFIED", "TABLE_2_3_IDENTIFIED", "build_plant", "damped_modal_data",
+__all__ = ["DEFAULT_DAMPING", "PLANT_FORMS", "adf_plant", "TABLE_2_1_IDENTIFIED", "TABLE_2_3_IDENTIFIED", "build_plant",
+           "damped_modal_data",
            "TABLE_2_3_TO_2_1", "damped_identified_overrides", "track_modes",
            "damped_plant", "identified_overrides", "identified_damped_overrides", "inherent_damped_overrides",
            "plant_from_modes",
@@ -425,9 +428,84 @@ def inherent_damped_overrides(structure, freq_hz, added, phi, undamped_modes=Non
     return out
 
 
+#: Forms of the damped plant: the report's real modes with MSE modal damping, or the reduced ADF model.
+PLANT_FORMS = ("mse", "adf")
+
+
+def adf_plant(structure, dampers, *, fmax_hz=30.0, basis_hz=None, base_damping=DEFAULT_DAMPING, damping_matrix=None,
+              keep_modes=None, source=None, modal_data=None, **options):
+    """The reduced ADF plant: the viscoelastic struts of ``dampers`` in modal coordinates (non-proportional damping).
+
+    The modes below ``fmax_hz`` of the structure with its struts at their storage stiffness at ``basis_hz`` are the
+    basis; each strut's Prony/ADF element couples them and adds one state per Maxwell arm
+    (:func:`cemsim.damping.adf.modal_viscoelastic`, :class:`~cemsim.plant.model.ViscoelasticStruts`). The plant's
+    ``omega``/``zeta`` are its poles'.
+
+    Parameters
+    ----------
+    structure : StructuralModel
+        The undamped structure.
+    dampers : cemsim.damping.adf.PronyDampers
+        The struts (:func:`cemsim.damping.adf.prony_dampers`: layout, property source, temperature).
+    fmax_hz : float
+        Highest basis mode (Hz).
+    basis_hz : float, optional
+        Frequency (Hz) of the struts' storage stiffness in the basis (default
+        :data:`cemsim.damping.adf.DEFAULT_BASIS_HZ`).
+    base_damping : float or array_like
+        Inherent modal damping ratio(s) of the basis modes (1), default 0.1 %.
+    damping_matrix : ndarray, optional
+        A full inherent damping matrix on the modal velocities (1/s), instead of ``base_damping``.
+    keep_modes : sequence of int, optional
+        1-based basis modes to keep.
+    modal_data : cemsim.damping.adf.ModalViscoelastic, optional
+        The basis and strut data when the caller has them already (same ``fmax_hz`` and ``basis_hz``).
+    **options
+        Passed to :func:`build_plant` (outputs, dynamics, delay, sample rate ...).
+
+    Returns
+    -------
+    ModalPlant
+        ``form == "adf"``.
+    """
+    from cemsim.damping.adf import DEFAULT_BASIS_HZ, modal_viscoelastic
+    from cemsim.plant.model import ViscoelasticStruts
+
+    if options.get("overrides"):
+        raise CemsimError("adf_plant: the ADF plant takes no frequency/damping overrides")
+    options.pop("overrides", None)
+    mv = modal_viscoelastic(structure, dampers, fmax_hz=fmax_hz, basis_hz=DEFAULT_BASIS_HZ if basis_hz is None
+                            else basis_hz) if modal_data is None else modal_data
+    label = source or f"{structure.name} damped {dampers.layout} (ADF: {dampers.source} at {dampers.temperature_F:g} F)"
+    plant = build_plant(structure, mv.freq_hz, base_damping, mv.phi, source=label, **options)
+    omega_b = 2.0 * np.pi * mv.freq_hz
+    if damping_matrix is None:
+        zeta_b = np.broadcast_to(np.asarray(base_damping, float), omega_b.shape)
+        damping_matrix = np.diag(2.0 * zeta_b * omega_b)
+    series = dampers.series_of_member()
+    arm_strut = np.concatenate([np.full(s.n_arms, d, int) for d, s in enumerate(series)])
+    struts = ViscoelasticStruts(
+        basis_omega=omega_b, damping=np.asarray(damping_matrix, float), elongation=mv.elongation,
+        basis_stiffness=mv.basis_stiffness, k_inf=np.array([s.k_inf for s in series]), arm_strut=arm_strut,
+        arm_stiffness=np.concatenate([s.stiffness for s in series]), arm_tau=np.concatenate([s.tau for s in series]),
+        description=dampers.description)
+    omega, zeta = struts.natural_frequencies_and_damping()
+    plant = plant.replace(omega=omega, zeta=zeta, viscoelastic=struts)
+    return plant if keep_modes is None else plant.with_modes(list(keep_modes))
+
+
 def damped_plant(structure, layout="phase2_60", identified=False, properties="measured", undamped_modes=None,
-                 inherent=False, modal_data=None, tracked=None, source=None, **options):
+                 inherent=False, modal_data=None, tracked=None, source=None, form="mse", temperature_F=None,
+                 dampers=None, **options):
     """The damped plant (banded MSE modes of ``layout``, zeta = 0.1 % + MSE at the FEM frequencies).
+
+    ``form="adf"`` gives instead the reduced ADF model (:func:`adf_plant`): the struts of ``layout`` as Prony/ADF
+    elements of ``properties`` ("measured", "predicted", "design" or a
+    :class:`~cemsim.damping.mse.DesignProperties`) at ``temperature_F`` (deg F; the band sources have their own),
+    or the given ``dampers`` (:class:`~cemsim.damping.adf.PronyDampers`), in modal coordinates with their arm
+    states; the damping then comes from the struts' poles, 0.1 % inherent damping on every mode, or with
+    ``inherent`` Table 2.1's identified inherent damping and frequency ratio on the modes that track a Table 2.1
+    mode. ``identified`` (Table 2.3's total damping) has no ADF counterpart and is refused with it.
 
     With ``identified``, Table 2.3 on the elastic modes and Table 2.1 on the rigid-body modes
     (:func:`damped_identified_overrides`: the report's model of the damped phase2_60 article after its test).
@@ -437,6 +515,11 @@ def damped_plant(structure, layout="phase2_60", identified=False, properties="me
     ``modal_data`` (freq, zeta, phi of :func:`damped_modal_data`) and ``tracked`` (of :func:`track_modes` with
     ``return_mac``), when the caller has them already; ``source``, the plant's label.
     """
+    if form not in PLANT_FORMS:
+        raise CemsimError(f"damped_plant: form must be one of {', '.join(PLANT_FORMS)}, not {form!r}")
+    if form == "adf":
+        return _damped_adf_plant(structure, layout, identified, properties, undamped_modes, inherent, source,
+                                 temperature_F, dampers, options)
     if identified and inherent:
         raise CemsimError("damped_plant: choose identified (Table 2.3) or inherent (Table 2.1 + MSE), not both")
     freq, zeta, phi = damped_modal_data(structure, layout, properties) if modal_data is None else modal_data
@@ -459,3 +542,51 @@ def _annotate(plant, overrides):
                     **({"table_2_3_mode": by_mode[a["mode"]]["table_2_3_mode"]}
                        if "table_2_3_mode" in by_mode[a["mode"]] else {})} for a in plant.overrides)
     return plant.replace(overrides=merged)
+
+
+def _damped_adf_plant(structure, layout, identified, properties, undamped_modes, inherent, source, temperature_F,
+                      dampers, options):
+    from cemsim.damping.adf import DEFAULT_BASIS_HZ, modal_viscoelastic, prony_dampers
+
+    if identified:
+        raise CemsimError("damped_plant: identified=True (Table 2.3's identified total damping) has no ADF form; "
+                          "use inherent=True (Table 2.1's inherent damping + the struts) or form='mse'")
+    if dampers is None:
+        if isinstance(properties, str):
+            dampers = prony_dampers(structure, layout, properties, temperature_F)
+        else:  # a DesignProperties-like source
+            dampers = prony_dampers(structure, layout, "design", temperature_F, design=properties)
+    keep = options.pop("keep_modes", None)
+    basis = modal_viscoelastic(structure, dampers, fmax_hz=options.pop("fmax_hz", 30.0),
+                               basis_hz=options.pop("basis_hz", DEFAULT_BASIS_HZ))
+    plant = adf_plant(structure, dampers, source=source, modal_data=basis, **options)
+    if inherent:
+        if undamped_modes is None:
+            from cemsim.modal import solve_modes
+
+            undamped_modes = solve_modes(structure)
+        tracked, mac_value = track_modes(structure, basis.phi, undamped_modes, return_mac=True)
+        by_mode = {o["mode"]: o for o in identified_overrides(undamped_modes) if o["matched_by_name"]}
+        zeta_b = np.full(plant.n_modes, DEFAULT_DAMPING)
+        ratio = np.ones(plant.n_modes)
+        applied = []
+        for r, u in enumerate(tracked):
+            o = by_mode.get(int(u) + 1)
+            if o is None or mac_value[r] < MIN_TRACKING_MAC:
+                continue
+            zeta_b[r] = o["zeta"]
+            ratio[r] = o["freq_hz"] / o["fem_freq_hz"]
+            applied.append((r, o))
+        omega_b = plant.viscoelastic.basis_omega
+        struts = dataclasses.replace(plant.viscoelastic, damping=np.diag(2.0 * zeta_b * omega_b))
+        w0, z0 = struts.natural_frequencies_and_damping()
+        struts = struts.scaled(ratio)
+        omega, zeta = struts.natural_frequencies_and_damping()
+        overrides = tuple({"mode": r + 1, "report_mode": o["report_mode"],
+                           "description": f"{o['description']} (Table 2.1 ID inherent + ADF struts)",
+                           "freq_hz_from": float(w0[r] / (2 * np.pi)), "freq_hz": float(omega[r] / (2 * np.pi)),
+                           "damping_pct_from": float(100 * z0[r]), "damping_pct": float(100 * zeta[r])}
+                          for r, o in applied)
+        plant = plant.replace(omega=omega, zeta=zeta, viscoelastic=struts, overrides=overrides,
+                              source=plant.source + " (Table 2.1 ID inherent)")
+    return plant if keep is None else plant.with_modes(list(keep))

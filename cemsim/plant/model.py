@@ -15,6 +15,23 @@ Signals: inputs ``thruster_1..8`` (V); outputs ``accel_1..8`` (m/s^2), ``vel_1..
 :mod:`cemsim.plant.blocks`) and the one-sample Padé delay act on the measured outputs (accelerometers and
 velocities: ``cem`` puts the computational delay on the sensor outputs); LOS and modal outputs are
 criterion outputs without sensor dynamics.
+
+Two forms of the structural part (``ModalPlant.form``):
+
+* ``"modal"`` (the report's): uncoupled modes, each with its own ``omega`` and ``zeta`` (for the damped
+  structure, real modes with MSE modal damping);
+* ``"adf"``: the same real-mode coordinates, coupled through viscoelastic struts in modal coordinates
+  (:class:`ViscoelasticStruts`, the reduced model of :mod:`cemsim.damping.adf`): a non-proportionally damped
+  second-order system plus one first-order internal state per Maxwell arm,
+
+      xi'' + D xi' + K xi + K_xz z = h^T T,    z' = (G_arm xi - z) / tau_arm,
+
+  whose states are ``[xi_1, xi_1', ..., xi_n, xi_n', z_1, ..., z_p]``, so every consumer of the state space
+  (H2 synthesis, loop assembly, closed-loop damping by modal states) sees the modal states where it expects them.
+  Its ``omega`` and ``zeta`` are those of its poles, each tracked to the mode whose coordinate dominates it
+  (the values that frequency grids, mode naming and the dwell tests need); the dynamics are the coupled ones.
+
+The output definitions (``c_disp``, ``c_vel``, ``c_acc`` on the modal coordinates) are the same in both forms.
 """
 
 from __future__ import annotations
@@ -36,7 +53,7 @@ from cemsim.plant.blocks import (
 )
 from cemsim.units import factor
 
-__all__ = ["ModalPlant", "PlantResponse", "SignalError", "report_unit", "report_scale"]
+__all__ = ["ModalPlant", "PlantResponse", "SignalError", "ViscoelasticStruts", "report_unit", "report_scale"]
 
 #: Gimbal payload carrying each OSS of eq. 2.7.
 OSS_GIMBALS = (("oss1", "gimbal_1"), ("oss2", "gimbal_2"), ("oss4", "gimbal_3"))
@@ -105,6 +122,176 @@ def _index(names, wanted, kind):
     return out
 
 
+def _readonly(a):
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class ViscoelasticStruts:
+    """Viscoelastic (Prony/ADF) struts in modal coordinates: the coupled structural part of an ``"adf"`` plant.
+
+    With ``n`` modal coordinates xi (basis real modes, mass-normalized), ``n_d`` struts and ``p`` Maxwell arms::
+
+        K    = diag(basis_omega^2) + G^T diag(k_inf + sum_arms k - basis_stiffness) G     (1/s^2)
+        K_xz = -G[arm_strut]^T diag(arm_stiffness)                                         (N/m per unit)
+        xi'' + damping xi' + K xi + K_xz z = h^T T
+        tau_arm z' + z = G[arm_strut] xi                                                   (m)
+
+    Attributes
+    ----------
+    basis_omega : ndarray, shape (n,)
+        Basis natural frequencies (rad/s): the struts hold ``basis_stiffness`` there.
+    damping : ndarray, shape (n, n)
+        Inherent (non-strut) damping matrix on the modal velocities (1/s); ``2 zeta_0 basis_omega`` on the diagonal
+        for uniform modal damping.
+    elongation : ndarray, shape (n_d, n)
+        ``G``: strut elongations per unit modal coordinate (m per unit).
+    basis_stiffness : ndarray, shape (n_d,)
+        Strut stiffness (N/m) contained in the basis' ``basis_omega``, taken out again.
+    k_inf : ndarray, shape (n_d,)
+        Relaxed stiffness of each strut (N/m).
+    arm_strut : ndarray of int, shape (p,)
+        Strut of each arm.
+    arm_stiffness, arm_tau : ndarray, shape (p,)
+        ``k_j`` (N/m) and ``tau_j`` (s) of each arm.
+    description : str
+    """
+
+    basis_omega: np.ndarray
+    damping: np.ndarray
+    elongation: np.ndarray
+    basis_stiffness: np.ndarray
+    k_inf: np.ndarray
+    arm_strut: np.ndarray
+    arm_stiffness: np.ndarray
+    arm_tau: np.ndarray
+    description: str = ""
+
+    def __post_init__(self):
+        for name in ("basis_omega", "damping", "elongation", "basis_stiffness", "k_inf", "arm_stiffness", "arm_tau"):
+            object.__setattr__(self, name, _readonly(getattr(self, name)))
+        arm = np.array(self.arm_strut, int)
+        arm.setflags(write=False)
+        object.__setattr__(self, "arm_strut", arm)
+        n, d, p = self.basis_omega.size, self.k_inf.size, arm.size
+        if (self.damping.shape != (n, n) or self.elongation.shape != (d, n) or self.basis_stiffness.shape != (d,)
+                or self.arm_stiffness.shape != (p,) or self.arm_tau.shape != (p,)
+                or (p and (arm.min() < 0 or arm.max() >= d))):
+            raise ValueError(f"inconsistent viscoelastic strut data: {n} modes, {d} struts, {p} arms")
+
+    @property
+    def n_modes(self):
+        return int(self.basis_omega.size)
+
+    @property
+    def n_internal(self):
+        """Internal (arm) states ``p``."""
+        return int(self.arm_tau.size)
+
+    @property
+    def instantaneous_stiffness(self):
+        """``k_inf + sum_arms k_j`` per strut (N/m)."""
+        return self.k_inf + np.bincount(self.arm_strut, self.arm_stiffness, minlength=self.k_inf.size)
+
+    def stiffness(self):
+        """``K`` (n, n), 1/s^2 (class docstring)."""
+        g = self.elongation
+        delta = self.instantaneous_stiffness - self.basis_stiffness
+        return np.diag(self.basis_omega ** 2) + g.T @ (delta[:, None] * g)
+
+    def coupling(self):
+        """``K_xz`` (n, p), N/m per unit modal coordinate."""
+        return -(self.elongation[self.arm_strut] * self.arm_stiffness[:, None]).T
+
+    def strut_complex_stiffness(self, w):
+        """``K*_d(omega)`` (n_f, n_d), N/m, of each strut at angular frequencies ``w`` (rad/s)."""
+        iwt = 1j * np.asarray(w, float)[:, None] * self.arm_tau[None, :]
+        arms = self.arm_stiffness[None, :] * iwt / (1.0 + iwt)
+        out = np.tile(self.k_inf.astype(complex), (iwt.shape[0], 1))
+        for j, d in enumerate(self.arm_strut):
+            out[:, d] += arms[:, j]
+        return out
+
+    def dynamic_stiffness(self, w):
+        """``Z(omega) = K_static-free(omega) - omega^2 I + i omega damping``, shape (n_f, n, n), 1/s^2.
+
+        Eliminating the arm states exactly: ``diag(basis_omega^2) + G^T diag(K*_d(omega) - basis_stiffness) G``.
+        """
+        w = np.asarray(w, float).ravel()
+        g = self.elongation
+        extra = self.strut_complex_stiffness(w) - self.basis_stiffness[None, :]
+        Z = (g.T[None, :, :] * extra[:, None, :]) @ g
+        i = np.arange(self.n_modes)
+        Z[:, i, i] += (self.basis_omega ** 2)[None, :] - (w ** 2)[:, None]
+        Z += 1j * w[:, None, None] * self.damping[None, :, :]
+        return Z
+
+    def first_order(self):
+        """(A, E) of the structure alone: ``x' = A x + E h^T T`` with x = [xi_1, xi_1', ..., z_1..z_p].
+
+        ``E`` (2n + p, n) places the modal forces on the velocity rows.
+        """
+        n, p = self.n_modes, self.n_internal
+        k = np.arange(n)
+        A = np.zeros((2 * n + p, 2 * n + p))
+        A[2 * k, 2 * k + 1] = 1.0
+        A[np.ix_(2 * k + 1, 2 * k)] = -self.stiffness()
+        A[np.ix_(2 * k + 1, 2 * k + 1)] = -self.damping
+        A[2 * k + 1, 2 * n:] = -self.coupling()
+        rate = 1.0 / self.arm_tau
+        A[2 * n:, 2 * k] = rate[:, None] * self.elongation[self.arm_strut]
+        A[2 * n + np.arange(p), 2 * n + np.arange(p)] = -rate
+        E = np.zeros((2 * n + p, n))
+        E[2 * k + 1, k] = 1.0
+        return A, E
+
+    def poles(self):
+        """Pole of each mode (complex, rad/s, upper half plane), array (n,).
+
+        The eigenvalues of :meth:`first_order` in the upper half plane are assigned one-to-one to the modal
+        coordinates by the energy of the eigenvector's modal displacement and velocity parts (the displacement
+        part scaled by the basis frequency; ``scipy.optimize.linear_sum_assignment``).
+        """
+        import scipy.optimize as so
+
+        A, _ = self.first_order()
+        lam, V = np.linalg.eig(A)
+        n = self.n_modes
+        osc = np.flatnonzero(lam.imag > 1e-9 * np.maximum(np.abs(lam), 1.0))
+        k = np.arange(n)
+        energy = (np.abs(V[2 * k][:, osc]) * self.basis_omega[:, None]) ** 2 + np.abs(V[2 * k + 1][:, osc]) ** 2
+        energy = energy / energy.sum(axis=0, keepdims=True).clip(1e-300)
+        rows, cols = so.linear_sum_assignment(-energy)
+        out = np.full(n, np.nan + 0j)
+        out[rows] = lam[osc[cols]]
+        if np.any(~np.isfinite(out)):  # fewer oscillatory poles than modes: an overdamped coordinate
+            missing = np.flatnonzero(~np.isfinite(out))
+            out[missing] = -self.basis_omega[missing] + 0j
+        return out
+
+    def natural_frequencies_and_damping(self):
+        """(omega rad/s, zeta 1) of :meth:`poles`: ``|lambda|`` and ``-Re lambda / |lambda|``."""
+        lam = self.poles()
+        w = np.abs(lam)
+        return w, -lam.real / w
+
+    def with_modes(self, keep):
+        """The struts on a subset of the modal coordinates (0-based positions ``keep``)."""
+        keep = np.asarray(keep, int)
+        return dataclasses.replace(self, basis_omega=self.basis_omega[keep],
+                                   damping=self.damping[np.ix_(keep, keep)], elongation=self.elongation[:, keep])
+
+    def scaled(self, ratio):
+        """Every stiffness term of modal coordinate k scaled by ``ratio[k]^2`` (``R K R``), the damping by
+        ``sqrt(ratio_k ratio_l)``: moves each mode's frequency by about ``ratio[k]`` and keeps its damping ratio."""
+        r = np.asarray(ratio, float)
+        root = np.sqrt(r)
+        return dataclasses.replace(self, basis_omega=self.basis_omega * r, elongation=self.elongation * r[None, :],
+                                   damping=self.damping * np.outer(root, root))
+
+
 @dataclass(frozen=True)
 class ModalPlant:
     """The CEM plant in modal form (immutable; SI internally: m, s, rad, N, V).
@@ -137,6 +324,9 @@ class ModalPlant:
     sample_rate_hz : float
     overrides : tuple of dict
         Identified frequency/damping overrides applied (mode, description, from/to values).
+    viscoelastic : ViscoelasticStruts, optional
+        The coupled structural part of an ``"adf"`` plant (module docstring); None for the modal form. With it,
+        ``omega`` and ``zeta`` are its poles' (tracked to the modes), not parameters of the dynamics.
     """
 
     mode_numbers: np.ndarray
@@ -156,6 +346,7 @@ class ModalPlant:
     sample_rate_hz: float = SAMPLE_RATE_HZ
     overrides: tuple = ()
     source: str = ""
+    viscoelastic: ViscoelasticStruts | None = None
 
     # --- description -----------------------------------------------------------------------------
     @property
@@ -165,6 +356,16 @@ class ModalPlant:
     @property
     def n_modes(self):
         return int(self.omega.size)
+
+    @property
+    def form(self):
+        """``"modal"`` (uncoupled modes, modal damping) or ``"adf"`` (struts coupling the modes, arm states)."""
+        return "modal" if self.viscoelastic is None else "adf"
+
+    @property
+    def n_internal(self):
+        """Internal (Maxwell arm) states of the structural part: 0 for the modal form."""
+        return 0 if self.viscoelastic is None else self.viscoelastic.n_internal
 
     @property
     def freq_hz(self):
@@ -184,7 +385,7 @@ class ModalPlant:
 
     def n_states(self):
         """State count of :meth:`to_statespace` (continuous)."""
-        n = 2 * self.n_modes
+        n = 2 * self.n_modes + self.n_internal
         if self.dynamics:
             n += self.h.shape[1] + int(self.measured().sum()) * (self.sensor_filter.order + int(self.delay))
         return n
@@ -194,6 +395,7 @@ class ModalPlant:
         return {"source": self.source, "states": self.n_states(), "inputs": list(self.inputs),
                 "outputs": list(self.outputs), "modes_kept": [int(m) for m in self.mode_numbers],
                 "freq_hz": [float(f) for f in self.freq_hz], "damping_pct": [float(100 * z) for z in self.zeta],
+                "form": self.form, "internal_states": self.n_internal,
                 "sample_rate_hz": self.sample_rate_hz, "dynamics": self.dynamics, "delay": self.delay,
                 "sensor_filter": {"num": list(self.sensor_filter.num), "den": list(self.sensor_filter.den)},
                 "overrides": [dict(o) for o in self.overrides]}
@@ -211,6 +413,14 @@ class ModalPlant:
         keep = np.array([position[int(m)] for m in mode_numbers], int)
         modal = [k for k, kind in enumerate(self.output_kinds) if kind != "modal"
                  or int(self.outputs[k][3:]) in set(int(m) for m in mode_numbers)]
+        if self.viscoelastic is not None:
+            struts = self.viscoelastic.with_modes(keep)
+            omega, zeta = struts.natural_frequencies_and_damping()
+            return dataclasses.replace(
+                self, mode_numbers=self.mode_numbers[keep], omega=omega, zeta=zeta, viscoelastic=struts,
+                h=self.h[keep], c_disp=self.c_disp[np.ix_(modal, keep)], c_vel=self.c_vel[np.ix_(modal, keep)],
+                c_acc=self.c_acc[np.ix_(modal, keep)], outputs=tuple(self.outputs[k] for k in modal),
+                output_kinds=tuple(self.output_kinds[k] for k in modal))
         return dataclasses.replace(
             self, mode_numbers=self.mode_numbers[keep], omega=self.omega[keep], zeta=self.zeta[keep],
             h=self.h[keep], c_disp=self.c_disp[np.ix_(modal, keep)], c_vel=self.c_vel[np.ix_(modal, keep)],
@@ -218,11 +428,23 @@ class ModalPlant:
             output_kinds=tuple(self.output_kinds[k] for k in modal))
 
     def with_frequencies(self, freq_hz=None, zeta=None):
-        """A copy with new natural frequencies (Hz) and/or damping ratios for the kept modes."""
+        """A copy with new natural frequencies (Hz) and/or damping ratios for the kept modes.
+
+        ``"adf"`` form: the frequencies move by scaling every stiffness term of each modal coordinate
+        (:meth:`ViscoelasticStruts.scaled` with the ratio new / current pole frequency; the poles then lie at the new
+        frequencies to first order in the coupling); the damping comes from the struts and cannot be set.
+        """
         omega = self.omega if freq_hz is None else 2.0 * np.pi * np.asarray(freq_hz, float)
         z = self.zeta if zeta is None else np.asarray(zeta, float)
         if omega.shape != self.omega.shape or z.shape != self.zeta.shape:
             raise ValueError(f"need {self.n_modes} frequencies and damping ratios")
+        if self.viscoelastic is not None:
+            if zeta is not None and not np.allclose(z, self.zeta, rtol=1e-12, atol=0.0):
+                raise CemsimError("an 'adf' plant's damping comes from its struts: damping ratios cannot be set "
+                                  "(use the 'mse' form for modal damping values)")
+            struts = self.viscoelastic.scaled(omega / self.omega)
+            w, zz = struts.natural_frequencies_and_damping()
+            return dataclasses.replace(self, omega=w, zeta=zz, viscoelastic=struts)
         return dataclasses.replace(self, omega=omega.copy(), zeta=z.copy())
 
     def with_options(self, dynamics=None, delay=None, sample_rate_hz=None, sensor_filter=None):
@@ -244,6 +466,8 @@ class ModalPlant:
         ii = self.input_index(inputs)
         oo = self.output_index(outputs)
         w = 2.0 * np.pi * np.asarray(f_hz, float).ravel()
+        if self.viscoelastic is not None:
+            return self._coupled_response(w, ii, oo)
         # 1 / (w_k^2 - w^2 + 2 i z_k w_k w), shape (n_f, n_modes)
         q = 1.0 / ((self.omega ** 2)[None, :] - (w ** 2)[:, None]
                    + 2j * (self.zeta * self.omega)[None, :] * w[:, None])
@@ -261,6 +485,18 @@ class ModalPlant:
         weights = np.concatenate(weights, axis=1)
         g = (weights.real @ residues + 1j * (weights.imag @ residues)).reshape(w.size, len(oo), len(ii))
         return np.moveaxis(g, 0, -1)
+
+    def _coupled_response(self, w, ii, oo, chunk=256):
+        """``"adf"`` form: xi = Z(omega)^-1 h^T T with the arm states eliminated exactly (dynamic stiffness)."""
+        out = np.empty((len(oo), len(ii), w.size), complex)
+        b = self.h[:, ii].astype(complex)
+        cd, cv, ca = self.c_disp[oo], self.c_vel[oo], self.c_acc[oo]
+        for start in range(0, w.size, chunk):
+            ws = w[start:start + chunk]
+            xi = np.linalg.solve(self.viscoelastic.dynamic_stiffness(ws), np.broadcast_to(b, (ws.size,) + b.shape))
+            c = cd[None] + 1j * ws[:, None, None] * cv[None] - (ws ** 2)[:, None, None] * ca[None]
+            out[:, :, start:start + chunk] = np.moveaxis(c @ xi, 0, -1)
+        return out
 
     def frequency_response(self, f_hz, inputs=None, outputs=None):
         """Thruster command (V) -> output response in modal form, with the actuator/sensor/delay blocks.
@@ -295,10 +531,25 @@ class ModalPlant:
 
     # --- state space -----------------------------------------------------------------------------
     def structural_matrices(self, inputs=None, outputs=None):
-        """(A, B, C, D) of the structure alone (force in N), states [xi_1, xi_1', xi_2, xi_2', ...] (eq. 2.3)."""
+        """(A, B, C, D) of the structure alone (force in N), states [xi_1, xi_1', xi_2, xi_2', ...] (eq. 2.3).
+
+        ``"adf"`` form: the coupled system of the module docstring, the arm states ``z_1..z_p`` after the modal ones.
+        """
         ii = self.input_index(inputs)
         oo = self.output_index(outputs)
         n = self.n_modes
+        if self.viscoelastic is not None:
+            A, E = self.viscoelastic.first_order()
+            B = E @ self.h[:, ii]
+            ca, cv, cd = self.c_acc[oo], self.c_vel[oo], self.c_disp[oo]
+            k = np.arange(n)
+            C = np.zeros((len(oo), A.shape[0]))
+            # y = cd xi + cv xi' + ca xi'', xi'' = the velocity rows of A x + B T
+            C[:, 2 * k] = cd
+            C[:, 2 * k + 1] = cv
+            C += ca @ A[2 * k + 1]
+            D = ca @ self.h[:, ii]
+            return A, B, C, D
         A = np.zeros((2 * n, 2 * n))
         k = np.arange(n)
         A[2 * k, 2 * k + 1] = 1.0
@@ -321,6 +572,7 @@ class ModalPlant:
         oo = self.output_index(out_names)
         As, Bs, Cs, Ds = self.structural_matrices(in_names, out_names)
         states = [f"{p}{int(m)}" for m in self.mode_numbers for p in ("xi_", "xidot_")]
+        states += [f"arm_{j + 1}" for j in range(self.n_internal)]
         gain = self.thruster_gain[ii]
         if not self.dynamics:
             return As, Bs * gain[None, :], Cs, Ds * gain[None, :], states

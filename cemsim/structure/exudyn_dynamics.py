@@ -25,6 +25,40 @@ Damping (optional): every spring-damper gets the dashpot d = beta k of its own s
 the struts and cable elements, per axis for the Cartesian springs), which linearizes to the viscous
 damping matrix D = beta K_e (the elastic stiffness without the geometric part; checked against exudyn's
 own linearization in the tests).
+
+Viscoelastic damper struts (optional, ``dampers=``): each damped member becomes its causal Prony/ADF element
+(:mod:`cemsim.damping.prony`): a spring k_inf in parallel with Maxwell arms (k_j in series with c_j = k_j tau_j),
+one internal coordinate z_j (the dashpot's elongation, m) per arm. In exudyn:
+
+* the member's ``ObjectConnectorSpringDamper`` keeps only its static force: stiffness 0, ``force`` = the static
+  tension (N), no dashpot. It still gives the strut's geometric stiffness T (I - n n^T) / L and moves with the
+  geometry, so the gravity preload and the static equilibrium are exactly today's;
+* the strut's elastic law is one linear ``ObjectGenericODE2`` per strut on the coordinates [u_i (3), u_j (3),
+  z (n_arms)] (a ``NodeGenericODE2`` holds the z_j): stiffness ``[[K_inst b b^T, -b k^T], [-k b^T, diag k]]``,
+  damping ``diag(c)`` on z, no mass on z (``massMatrix`` 0 there: the arm equations c_j z_j' + k_j z_j =
+  k_j b^T u are first order), with b = [-n, n] along the strut at the static state and the constant
+  ``forceVector`` = K [u_i0, u_j0, 0] that makes the static state force-free. exudyn's implicit generalized-alpha
+  solver integrates these rows as they are (zero mass, positive damping: its Newton matrix stays regular); the
+  initial accelerations are not computed (they are zero at the static state at rest, and a zero mass row would
+  make that solve singular).
+
+Why this element (measured on one phase2_diagonal strut driven by a harmonic force, h = 1/5600 s, 1-25 Hz, and on
+the full phase2_60 model; see ``benchmarks/bench_damped_fullsim.py`` and the tests): the linear ``ObjectGenericODE2``
+reproduces the series' complex stiffness to 2-4e-4 (the integrator's error) at about the cost of any small linear
+object (C++ residual and constant analytic Jacobian, no Python per step). The candidates it replaced:
+
+* ``NodeGenericODE1`` + ``ObjectGenericODE1``: exudyn's generalized-alpha solver does integrate ODE1 coordinates,
+  but an ODE1 object sees only its own coordinates: coupling z to the strut elongation needs a Python
+  ``rhsUserFunction`` and the force back on the nodes a Python load user function (the Newton iteration then
+  lacks that coupling in its Jacobian and needs full Newton with several iterations per step): 48-54 us per
+  step for ONE strut against 3-4 us for the linear ODE2 object, i.e. > 3 ms per step for 60 struts.
+* Maxwell arms as spring and dashpot connectors in series through an internal point mass: the internal 3D point
+  has no lateral stiffness (the arms carry no static force), so every arm needs lateral supports or constraints
+  (algebraic equations, which the notes found to force dense solver paths), 3 coordinates per arm instead of
+  one, and a small mass whose stiff mode the integrator must damp; the 1D coordinate connectors
+  (``ObjectConnectorCoordinateSpringDamper``) cannot act on the strut elongation n^T (u_j - u_i) directly.
+* connector user functions (``springForceUserFunction``) cannot hold internal states without an extra node read
+  from Python each call: the ODE1 case's cost again.
 """
 
 from __future__ import annotations
@@ -84,12 +118,17 @@ class FullModel:
     stiffness_damping : float
         beta (s) of the dashpots d = beta k on every spring element (0: undamped).
 
+    dampers : cemsim.damping.adf.PronyDampers, optional
+        Damper struts as Prony/ADF elements (module docstring): ``members`` (0-based member indices) and
+        ``series_of_member()`` (objects with ``k_inf``, ``stiffness``, ``damping`` in N/m and N s/m). Their
+        members get no stiffness-proportional dashpot: their own law replaces the elastic stiffness.
+
     Notes
     -----
     One object can run several simulations: each :meth:`run` starts again from the static state.
     """
 
-    def __init__(self, structure, stiffness_damping=0.0):
+    def __init__(self, structure, stiffness_damping=0.0, dampers=None):
         from cemsim.structure.model import build_layout
 
         if not (np.isfinite(stiffness_damping) and stiffness_damping >= 0):
@@ -104,10 +143,13 @@ class FullModel:
         # the static state; Assemble() resets the coordinates to the nodes' initial values (the stress-free
         # geometry), so every run sets them back to this state explicitly
         self.q0 = np.array(mbs.systemData.GetODE2Coordinates(), float)
+        self.dampers = dampers
+        damped = set() if dampers is None else {int(m) for m in dampers.members}
         if self.stiffness_damping > 0:
             beta = self.stiffness_damping
             for m, obj in enumerate(self.system.member_objects):
-                mbs.SetObjectParameter(obj, "damping", float(beta * layout.member_stiffness[m]))
+                if m not in damped:
+                    mbs.SetObjectParameter(obj, "damping", float(beta * layout.member_stiffness[m]))
             for obj in self.system.spring_objects:
                 k = np.asarray(mbs.GetObjectParameter(obj, "stiffness"), float)
                 mbs.SetObjectParameter(obj, "damping", list(map(float, beta * k)))
@@ -122,12 +164,58 @@ class FullModel:
             self.loads.append(mbs.AddLoad(eii.LoadForceVector(markerNumber=self.system.node_markers[node],
                                                               loadVector=[0.0, 0.0, 0.0])))
         self._directions = np.array(self._directions)
+        self.n_internal = 0
+        if dampers is not None:
+            self._add_dampers(dampers)
         mbs.Assemble()
+        n_ode2 = mbs.systemData.GetODE2Coordinates().size
+        # internal coordinates (appended after the physical ones) start relaxed: z = 0 at the static state
+        self.q0 = np.concatenate([self.q0, np.zeros(n_ode2 - self.q0.size)])
         self.mapping = self.system.coordinate_map()
+        self._physical = self.mapping >= 0
         self._payload_rot = [np.asarray(mbs.systemData.GetNodeLTGODE2(nd), int)[3:6]
                              for nd in self.system.payload_nodes]
         self._R0 = [RotationVector2RotationMatrix(self.q0[idx]) for idx in self._payload_rot]
         self._rot_dofs = [layout.payload_dof0[p] + 3 + np.arange(3) for p in range(layout.n_payloads)]
+
+    def _add_dampers(self, dampers):
+        """Swap each damped member's elastic stiffness for its ADF element (module docstring)."""
+        mbs = self.system.mbs
+        layout = self.system.layout
+        members = np.asarray(dampers.members, int)
+        if members.size and (members.min() < 0 or members.max() >= layout.n_members):
+            raise CemsimError(f"damper member indices must lie in 0..{layout.n_members - 1}")
+        xyz = self.static.xyz
+        self.internal_nodes = []
+        for m, series in zip(members, dampers.series_of_member()):
+            obj = self.system.member_objects[m]
+            mbs.SetObjectParameter(obj, "stiffness", 0.0)
+            mbs.SetObjectParameter(obj, "damping", 0.0)
+            mbs.SetObjectParameter(obj, "force", float(self.static.member_forces[m]))
+            a, b = layout.member_nodes[m]
+            n = xyz[b] - xyz[a]
+            n = n / np.linalg.norm(n)
+            k = np.asarray(series.stiffness, float)
+            c = np.asarray(series.damping, float)
+            arms = k.size
+            e = np.concatenate([-n, n])
+            K = np.zeros((6 + arms, 6 + arms))
+            K[:6, :6] = (series.k_inf + k.sum()) * np.outer(e, e)
+            K[:6, 6:] = -np.outer(e, k)
+            K[6:, :6] = K[:6, 6:].T
+            K[6:, 6:] = np.diag(k)
+            D = np.zeros_like(K)
+            D[6:, 6:] = np.diag(c)
+            nodes = [self.system.node_numbers[a], self.system.node_numbers[b]]
+            u0 = np.concatenate([self.q0[mbs.systemData.GetNodeLTGODE2(nd)] for nd in nodes])
+            zero = [0.0] * arms
+            nz = mbs.AddNode(eii.NodeGenericODE2(referenceCoordinates=zero, initialCoordinates=zero,
+                                                 initialCoordinates_t=zero, numberOfODE2Coordinates=arms))
+            mbs.AddObject(eii.ObjectGenericODE2(
+                nodeNumbers=nodes + [nz], massMatrix=np.zeros_like(K), stiffnessMatrix=K, dampingMatrix=D,
+                forceVector=list(map(float, K[:, :6] @ u0)), visualization=eii.VObjectGenericODE2(show=False)))
+            self.internal_nodes.append(nz)
+            self.n_internal += arms
 
     @property
     def ndof(self):
@@ -143,13 +231,33 @@ class FullModel:
         mbs.Assemble()
         self._reset()
         _, _, D = mbs.ComputeLinearizedSystem(self._settings(1.0 / 1400.0))
-        D = np.asarray(D, float)
-        out = np.zeros((self.ndof, self.ndof))
-        out[np.ix_(self.mapping, self.mapping)] = D
-        T_inv = np.eye(self.ndof)
+        return self._to_cemsim(np.asarray(D, float))[: self.ndof, : self.ndof]
+
+    def _to_cemsim(self, matrix):
+        """An exudyn ODE2 matrix in [cemsim DOFs, internal coordinates] order, payload rotations in psi."""
+        n = self.ndof + self.n_internal
+        out = np.zeros((n, n))
+        index = np.empty(self.mapping.size, int)
+        index[self._physical] = self.mapping[self._physical]
+        index[~self._physical] = self.ndof + np.arange(self.n_internal)
+        out[np.ix_(index, index)] = matrix
+        T_inv = np.eye(n)
         for idx, dofs in zip(self._payload_rot, self._rot_dofs):
             T_inv[np.ix_(dofs, dofs)] = np.linalg.inv(RotationVector2G(self.q0[idx]))
         return T_inv.T @ out @ T_inv
+
+    def linearized_system(self):
+        """exudyn's linearization (M, K, D) at the static state: dense, in cemsim's DOFs then the internal coordinates.
+
+        Shapes (ndof + n_internal) square; SI (kg, N/m, N s/m; payload rotations in psi as
+        :meth:`linearized_damping`). With viscoelastic struts the internal coordinates are their arms' z_j (m), in
+        the order of ``dampers.members`` and of each series' arms; their mass rows are zero.
+        """
+        mbs = self.system.mbs
+        mbs.Assemble()
+        self._reset()
+        M, K, D = mbs.ComputeLinearizedSystem(self._settings(1.0 / 1400.0))
+        return tuple(self._to_cemsim(np.asarray(x, float)) for x in (M, K, D))
 
     # ------------------------------------------------------------------------------------------------
     def _settings(self, step_size, n_steps=1, spectral_radius=0.9, newton_tolerance=1e-6):
@@ -161,7 +269,9 @@ class FullModel:
         ss.timeIntegration.adaptiveStep = False
         ss.timeIntegration.verboseMode = 2 if _VERBOSE else 0
         ss.timeIntegration.generalizedAlpha.spectralRadius = float(spectral_radius)
-        ss.timeIntegration.generalizedAlpha.computeInitialAccelerations = True
+        # zero-mass internal coordinates of the damper struts make the initial-acceleration solve singular; at the
+        # static state at rest the accelerations are zero anyway
+        ss.timeIntegration.generalizedAlpha.computeInitialAccelerations = self.n_internal == 0
         ss.timeIntegration.newton.useModifiedNewton = True
         ss.timeIntegration.newton.relativeTolerance = float(newton_tolerance)
         ss.timeIntegration.newton.absoluteTolerance = 1e-4  # N: above the round-off floor (~5e-6 N) of the residual
@@ -188,8 +298,9 @@ class FullModel:
         q_tt = np.asarray(sd.GetODE2Coordinates_tt(configuration=cur))
         x = np.empty(self.ndof)
         a = np.empty(self.ndof)
-        x[self.mapping] = q - self.q0
-        a[self.mapping] = q_tt
+        phys = self._physical
+        x[self.mapping[phys]] = (q - self.q0)[phys]
+        a[self.mapping[phys]] = q_tt[phys]
         for idx, dofs, R0 in zip(self._payload_rot, self._rot_dofs, self._R0):
             theta = q[idx]
             x[dofs] = RotationMatrix2RotationVector(RotationVector2RotationMatrix(theta) @ R0.T)
