@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse.linalg as spla
 
-__all__ = ["CrosscheckResult", "frequency_crosscheck", "station_matrices"]
+__all__ = ["CrosscheckResult", "DampedFullCheck", "damped_full_crosscheck", "frequency_crosscheck", "station_matrices"]
 
 _TWO_PI = 2.0 * np.pi
 LOS_PAYLOADS = (("oss1", "gimbal_1"), ("oss2", "gimbal_2"), ("oss4", "gimbal_3"))
@@ -227,3 +227,152 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
                             "relative_residual": float(np.linalg.norm(Hn - H_direct) / norm)})
     return CrosscheckResult(f_hz, H_direct, H_modal, outputs, inputs, tuple(peaks), tuple(convergence), label)
 
+
+
+@dataclass(frozen=True)
+class DampedFullCheck:
+    """Peaks of the damped full exudyn model's FRF against the direct complex-stiffness solves.
+
+    ``peaks`` holds one dict per (mode, output group): ``mode`` (1-based ADF plant mode), ``freq_hz`` (its pole),
+    ``outputs`` ("accelerometers" or "LOS"), ``peak_full`` (exudyn's linearized damped model with the ADF struts),
+    ``peak_prony`` (direct solve with the struts' Prony law), ``peak_bands`` (direct solve with the band data, the
+    properties of :func:`frequency_crosscheck`), ``peak_freq_hz`` of each, and the errors (%) of the full model's
+    peak against each direct solve. SI: m/s^2 per N (accelerometers), rad per N (LOS).
+    """
+
+    peaks: tuple
+    dampers: str
+
+    @property
+    def max_error_vs_bands_pct(self):
+        return max((p["error_vs_bands_pct"] for p in self.peaks), default=0.0)
+
+    @property
+    def max_error_vs_prony_pct(self):
+        return max((p["error_vs_prony_pct"] for p in self.peaks), default=0.0)
+
+    def as_dict(self):
+        return {"dampers": self.dampers, "peaks": list(self.peaks),
+                "max_error_vs_bands_pct": self.max_error_vs_bands_pct,
+                "max_error_vs_prony_pct": self.max_error_vs_prony_pct}
+
+
+def _peak(f_grid, sigma):
+    """Peak value and frequency of a sampled curve, by a parabola through the largest sample and its neighbours."""
+    i = int(np.argmax(sigma))
+    if 0 < i < sigma.size - 1:
+        y0, y1, y2 = np.log(sigma[i - 1:i + 2])
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            x = 0.5 * (y0 - y2) / den
+            step = f_grid[i + 1] - f_grid[i]
+            return float(np.exp(y1 - 0.25 * (y0 - y2) * x)), float(f_grid[i] + x * step)
+    return float(sigma[i]), float(f_grid[i])
+
+
+def damped_full_crosscheck(structure, dampers, modes=None, full_model=None, stiffness_damping=2e-4, plant=None,
+                           n_grid=17, properties="measured"):
+    """The damped full model's FRF peaks against :func:`frequency_crosscheck`'s direct complex-stiffness solve.
+
+    Three responses of thruster forces (N) to the accelerometers (accelerations along their axes, m/s^2) and the
+    OSS LOS rotations (rad), the same physics in each:
+
+    * the full exudyn model with the struts as Prony/ADF elements
+      (:class:`~cemsim.structure.exudyn_dynamics.FullModel` with ``dampers``), by exudyn's own linearization
+      ``(K + i omega D - omega^2 M) [u, z] = [B f, 0]`` (internal arm coordinates included);
+    * the direct sparse solve ``(K_0 + sum_d K*_d(omega) b_d b_d^T + i omega D_0 - omega^2 M) u = B f`` with the
+      struts' Prony law (cemsim's own assembly: a second route to the same model);
+    * the same solve with the band-data properties (``properties``, PCHIP between the reference frequencies:
+      the direct solve of :func:`frequency_crosscheck`); its difference is the Prony fit's residual.
+
+    ``K_0`` and ``D_0 = beta K_e`` leave the struts' nominal elastic stiffness out, as the full model does.
+
+    Parameters
+    ----------
+    structure : StructuralModel
+    dampers : cemsim.damping.adf.PronyDampers
+    modes : sequence of int, optional
+        1-based modes of the ADF plant to check (default those from 1 to 10 Hz damped above 0.3 %).
+    full_model : FullModel, optional
+        Prebuilt with the same ``dampers`` and ``stiffness_damping``.
+    stiffness_damping : float
+        beta (s) of the other members' dashpots.
+    plant : ModalPlant, optional
+        The ADF plant whose poles seed the peak search (default :func:`cemsim.fullsim.adf_modal_plant`).
+    n_grid : int
+        Frequencies per peak (over +-zeta around the pole), refined by a parabola in log magnitude; ``interior``
+        says whether the peak lies inside that window (else it is the window's edge, a neighbour's flank).
+
+    Returns
+    -------
+    DampedFullCheck
+    """
+    import scipy.sparse as sp
+
+    from cemsim.damping.data import load_bands
+    from cemsim.damping.mse import BandProperties
+    from cemsim.structure.assembly import axial_stiffness_matrix
+    from cemsim.structure.exudyn_dynamics import FullModel
+
+    if full_model is None:
+        full_model = FullModel(structure, stiffness_damping, dampers=dampers)
+    if plant is None:
+        from cemsim.fullsim import adf_modal_plant
+
+        plant = adf_modal_plant(structure, dampers, stiffness_damping=stiffness_damping)
+    B, C, outputs, _, accel = station_matrices(structure)
+    ndof = structure.ndof
+    M_x, K_x, D_x = (sp.csc_matrix(np.where(np.abs(a) > 0, a, 0.0)) for a in full_model.linearized_system())
+    n_all = M_x.shape[0]
+    B_x = np.zeros((n_all, B.shape[1]))
+    B_x[:ndof] = B
+    idx = np.asarray(dampers.members, int)
+    layout = structure.layout
+    nominal = axial_stiffness_matrix(layout, structure.xyz, idx, layout.member_stiffness[idx])
+    K0 = (structure.K - nominal).tocsc()
+    D0 = (stiffness_damping * (structure.K_e - nominal)).tocsc()
+    M = structure.M.tocsc()
+    series = dampers.series_of_member()
+    bands = BandProperties(load_bands(), properties)
+
+    def solve(Z, rhs, w):
+        X = spla.splu(Z.tocsc()).solve(rhs.astype(complex))[:ndof]
+        Y = C @ X
+        Y[accel] *= -w * w
+        return Y
+
+    def full(f):
+        w = _TWO_PI * f
+        return solve(K_x + 1j * w * D_x - w * w * M_x, B_x, w)
+
+    def direct(f, law):
+        w = _TWO_PI * f
+        if law == "prony":
+            k = np.array([complex(s.complex_stiffness(f)) for s in series])
+        else:
+            k = np.array([(lambda kk, e: kk * (1 + 1j * e))(*bands.at_frequency(t, f)) for t in dampers.types])
+        Kd = axial_stiffness_matrix(layout, structure.xyz, idx, k, dtype=complex)
+        return solve(K0 + Kd + 1j * w * D0 - w * w * M, B, w)
+
+    if modes is None:
+        modes = [k + 1 for k in range(plant.n_modes) if 1.0 <= plant.freq_hz[k] <= 10.0 and plant.zeta[k] > 0.003]
+    groups = (("accelerometers", accel), ("LOS", ~accel))
+    peaks = []
+    for mode in modes:
+        f0, z0 = float(plant.freq_hz[mode - 1]), float(plant.zeta[mode - 1])
+        grid = f0 * np.linspace(1 - z0, 1 + z0, int(n_grid))
+        responses = {"full": [full(f) for f in grid], "prony": [direct(f, "prony") for f in grid],
+                     "bands": [direct(f, "bands") for f in grid]}
+        for name, rows in groups:
+            values = {}
+            for route, H in responses.items():
+                sigma = np.array([np.linalg.norm(h[rows], 2) for h in H])
+                values[route] = _peak(grid, sigma)
+            peaks.append({"mode": int(mode), "freq_hz": f0, "damping_pct": 100 * z0, "outputs": name,
+                          **{f"peak_{r}": v[0] for r, v in values.items()},
+                          **{f"peak_freq_{r}_hz": v[1] for r, v in values.items()},
+                          "interior": bool(grid[0] < values["full"][1] < grid[-1]),
+                          "error_vs_prony_pct": 100 * abs(values["full"][0] / values["prony"][0] - 1),
+                          "error_vs_bands_pct": 100 * abs(values["full"][0] / values["bands"][0] - 1)})
+    del outputs
+    return DampedFullCheck(tuple(peaks), dampers.description)

@@ -43,7 +43,8 @@ from cemsim.plant.model import report_scale
 from cemsim.structure.exudyn_dynamics import FullModel
 
 __all__ = ["DEFAULT_STIFFNESS_DAMPING", "DEFAULT_STEPS_PER_SAMPLE", "FullModel", "SimulationError", "SimulationResult",
-           "band_limited_forces", "compare", "modal_damping", "si_controller", "simulate_full", "simulate_modal",
+           "adf_modal_plant", "band_limited_forces", "damped_full_model",
+           "compare", "modal_damping", "si_controller", "simulate_full", "simulate_modal",
            "volts_to_newtons"]
 
 #: beta (s) of the stiffness-proportional dashpots: zeta = beta omega / 2 for a purely elastic mode, i.e.
@@ -259,7 +260,7 @@ class _Loop:
 # ------------------------------------------------------------------------------------------------------------
 def simulate_full(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, steps_per_sample=DEFAULT_STEPS_PER_SAMPLE,
                   controller=None, outputs=None, stiffness_damping=DEFAULT_STIFFNESS_DAMPING, spectral_radius=0.9,
-                  full_model=None):
+                  full_model=None, dampers=None):
     """Simulate the FULL exudyn model under sampled thruster forces, optionally in closed loop.
 
     Parameters
@@ -281,7 +282,10 @@ def simulate_full(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, steps_p
     spectral_radius : float
         Generalized-alpha spectral radius at infinite frequency (1).
     full_model : cemsim.structure.exudyn_dynamics.FullModel, optional
-        A prebuilt full model (same structure and ``stiffness_damping``) to reuse.
+        A prebuilt full model (same structure, ``stiffness_damping`` and ``dampers``) to reuse.
+    dampers : cemsim.damping.adf.PronyDampers, optional
+        Viscoelastic damper struts as Prony/ADF elements of the exudyn model (:func:`cemsim.damping.adf.prony_dampers`:
+        layout, property source, temperature); their members get no stiffness-proportional dashpot.
 
     Returns
     -------
@@ -302,10 +306,12 @@ def simulate_full(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, steps_p
             or steps_per_sample < 1:
         raise SimulationError(f"steps_per_sample must be an integer >= 1, got {steps_per_sample!r}")
     if full_model is None:
-        full_model = FullModel(structure, stiffness_damping)
+        full_model = FullModel(structure, stiffness_damping, dampers=dampers)
     elif full_model.stiffness_damping != float(stiffness_damping):
         raise SimulationError(f"full_model has stiffness_damping {full_model.stiffness_damping} s, "
                               f"not {stiffness_damping} s")
+    elif dampers is not None and full_model.dampers is not dampers:
+        raise SimulationError("full_model was built with other dampers than the dampers argument")
     c_disp, c_acc, _ = output_rows(structure, ACCELEROMETERS + tuple(n for n in names if n not in ACCELEROMETERS))
     all_names = ACCELEROMETERS + tuple(n for n in names if n not in ACCELEROMETERS)
     loop = _Loop(u, ctrl)
@@ -321,13 +327,63 @@ def simulate_full(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, steps_p
     info = {"step_size_s": run.step_size_s, "steps_per_sample": int(steps_per_sample),
             "real_time_factor": run.real_time_factor, "wall_time_s": run.wall_time_s,
             "callback_time_s": run.callback_time_s, "stiffness_damping_s": float(stiffness_damping),
-            "spectral_radius": float(spectral_radius), "closed_loop": ctrl is not None}
+            "spectral_radius": float(spectral_radius), "closed_loop": ctrl is not None,
+            "cpu_time_s": run.cpu_time_s, "cpu_per_step_s": run.cpu_time_s / max(run.n_steps, 1),
+            "dampers": None if full_model.dampers is None else full_model.dampers.description,
+            "internal_coordinates": int(full_model.n_internal)}
     return SimulationResult(np.arange(u.shape[0]) / rate, samples[:, pick], names, loop.forces, "full", info)
 
 
+def damped_full_model(structure, layout="phase2_60", source="measured", temperature_F=None,
+                      stiffness_damping=DEFAULT_STIFFNESS_DAMPING):
+    """The full exudyn model with the struts of ``layout`` as Prony/ADF elements, ready for :func:`simulate_full`.
+
+    Parameters
+    ----------
+    structure : StructuralModel
+    layout : str, path or DamperLayout
+    source : {"measured", "predicted", "design"}
+        Damper property source (:func:`cemsim.damping.adf.prony_dampers`).
+    temperature_F : float, optional
+        deg F (the design equations; the band sources have their own temperature).
+    stiffness_damping : float
+        beta (s) of the dashpots on every other spring element.
+
+    Returns
+    -------
+    FullModel
+        ``.dampers`` holds the :class:`~cemsim.damping.adf.PronyDampers`.
+    """
+    from cemsim.damping.adf import prony_dampers
+
+    return FullModel(structure, stiffness_damping, dampers=prony_dampers(structure, layout, source, temperature_F))
+
+
+def adf_modal_plant(structure, dampers, *, stiffness_damping=DEFAULT_STIFFNESS_DAMPING, sample_rate_hz=SAMPLE_RATE_HZ,
+                    fmax_hz=30.0):
+    """The reduced ADF plant with the full model's damping: the projection of D = beta K_e (the damper struts' elastic
+    stiffness left out, as :class:`FullModel` leaves their dashpots out) as a full modal damping matrix, forces in N,
+    no thruster/sensor/delay dynamics."""
+    from cemsim.damping.adf import modal_viscoelastic
+    from cemsim.plant.build import adf_plant
+    from cemsim.structure.assembly import axial_stiffness_matrix
+
+    mv = modal_viscoelastic(structure, dampers, fmax_hz=fmax_hz)
+    idx = np.asarray(dampers.members, int)
+    K_e = structure.K_e - axial_stiffness_matrix(structure.layout, structure.xyz, idx,
+                                                 structure.layout.member_stiffness[idx])
+    damping = stiffness_damping * (mv.phi.T @ (K_e @ mv.phi))
+    return adf_plant(structure, dampers, damping_matrix=0.5 * (damping + damping.T), modal_data=mv, dynamics=False,
+                     delay=False, sample_rate_hz=sample_rate_hz)
+
+
 def simulate_modal(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, controller=None, outputs=None,
-                   stiffness_damping=DEFAULT_STIFFNESS_DAMPING, modes=None, fmax_hz=30.0):
+                   stiffness_damping=DEFAULT_STIFFNESS_DAMPING, modes=None, fmax_hz=30.0, dampers=None):
     """The same experiment as :func:`simulate_full` on the reduced modal model.
+
+    With ``dampers`` (:class:`~cemsim.damping.adf.PronyDampers`) the reduced model is the ADF plant of
+    :func:`adf_modal_plant` (modes below ``fmax_hz``, the struts' residual vectors, one state per Maxwell arm), the
+    counterpart of :func:`simulate_full` with the same ``dampers``.
 
     The modal plant (:func:`cemsim.plant.build.plant_from_modes`, modes below ``fmax_hz``, damping
     :func:`modal_damping`, no thruster/sensor/delay dynamics, forces in N) is discretized exactly for the
@@ -358,10 +414,15 @@ def simulate_modal(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, contro
     u = _check_commands(commands)
     names = _check_outputs(outputs)
     ctrl = _check_controller(controller, rate)
-    if modes is None:
-        modes = solve_modes(structure, fmax=fmax_hz)
-    zeta = modal_damping(structure, modes, stiffness_damping)
-    plant = plant_from_modes(modes, zeta=zeta, dynamics=False, delay=False, sample_rate_hz=rate)
+    if dampers is not None:
+        plant = adf_modal_plant(structure, dampers, stiffness_damping=stiffness_damping, sample_rate_hz=rate,
+                                fmax_hz=fmax_hz)
+        zeta = plant.zeta
+    else:
+        if modes is None:
+            modes = solve_modes(structure, fmax=fmax_hz)
+        zeta = modal_damping(structure, modes, stiffness_damping)
+        plant = plant_from_modes(modes, zeta=zeta, dynamics=False, delay=False, sample_rate_hz=rate)
     all_names = ACCELEROMETERS + tuple(n for n in names if n not in ACCELEROMETERS)
     inputs = plant.inputs
     A, B, C, D = plant.structural_matrices(outputs=all_names)
@@ -394,7 +455,7 @@ def simulate_modal(structure, commands, *, sample_rate_hz=SAMPLE_RATE_HZ, contro
     pick = [all_names.index(name) for name in names]
     info = {"n_modes": int(plant.n_modes), "max_mode_hz": float(plant.freq_hz.max()),
             "zeta": zeta, "stiffness_damping_s": float(stiffness_damping), "closed_loop": ctrl is not None,
-            "inputs": inputs}
+            "inputs": inputs, "form": plant.form, "internal_states": plant.n_internal}
     return SimulationResult(t, y[:, pick], names, forces, "modal", info)
 
 

@@ -221,9 +221,18 @@ class PronyProperties:
     law the time-domain models simulate.
     """
 
+    #: the law continues off the real axis: :func:`~cemsim.damping.complex_modes.exact_damping` evaluates it at the pole
+    analytic = True
+
     def __init__(self, dampers):
         self.dampers = dampers
         self.name = f"Prony ({dampers.source}, {dampers.temperature_F:g} F)"
+
+    def complex_stiffness_at(self, damper_type, s):
+        """``K*(s) = k_inf + sum_j k_j s tau_j / (1 + s tau_j)`` (N/m) at a complex frequency ``s`` (rad/s)."""
+        series = self.dampers.series[damper_type]
+        st = complex(s) * np.asarray(series.tau)
+        return complex(series.k_inf + np.sum(np.asarray(series.stiffness) * st / (1.0 + st)))
 
     def at_frequency(self, damper_type, f_hz):
         k = complex(self.dampers.series[damper_type].complex_stiffness(max(float(f_hz), 1e-9)))

@@ -10,6 +10,12 @@ the MSE mode's is followed), and the frequency is updated until it is self-consi
 lambda = omega^2 (1 + i eta_mode) the equivalent viscous damping ratio is zeta = Im(lambda) / (2 Re(lambda))
 and the natural frequency sqrt(Re lambda) / 2 pi. MSE (eq. 4.19) is the first-order perturbation of this
 problem about the real modes; the two agree when the damping is light and the modes well separated.
+
+A property source with an analytic law (``analytic = True`` and ``complex_stiffness_at(type, s)``, e.g.
+:class:`cemsim.damping.adf.PronyProperties`) is evaluated at the complex pole itself, s = i sqrt(lambda), instead of at
+the real frequency: the iteration then converges to the true pole of the causal law (the roots of
+s^2 M + K(s) = 0), and the damping and frequency reported are the pole's, zeta = -Re s / |s| and |s| / 2 pi, as the
+ADF plant reports them. Band tables have no continuation off the real axis and keep the real-frequency definition.
 """
 
 from __future__ import annotations
@@ -84,6 +90,7 @@ def exact_damping(structure, result, properties, indices=None, tolerance=1e-6, m
     M = structure.M.tocsc()
     rows = result.rows if indices is None else [result.rows[i - 1] for i in indices]
     freq, zeta, its, macs, lams, vecs = [], [], [], [], [], []
+    analytic = bool(getattr(properties, "analytic", False))
     for row in rows:
         phi_ref = result.mode_shape(row)
         f = row["freq_hz"]
@@ -105,8 +112,12 @@ def exact_damping(structure, result, properties, indices=None, tolerance=1e-6, m
         converged, n_it, vec, best_mac = False, 0, phi_ref.astype(complex), 0.0
         while not converged and n_it < max_iterations:
             n_it += 1
-            props = np.array([properties.at_frequency(t, f) for t in types])
-            k_complex = props[:, 0] * (1.0 + 1j * props[:, 1])
+            if analytic:
+                s_pole = 1j * np.sqrt(lam)
+                k_complex = np.array([properties.complex_stiffness_at(t, s_pole) for t in types])
+            else:
+                props = np.array([properties.at_frequency(t, f) for t in types])
+                k_complex = props[:, 0] * (1.0 + 1j * props[:, 1])
             K = (K0 + axial_stiffness_matrix(structure.layout, structure.xyz, idx, k_complex, dtype=complex)).tocsc()
             lu = spla.splu((K - lam * M).tocsc())
             op = spla.LinearOperator(M.shape, matvec=lambda x, lu=lu: lu.solve(M @ x), dtype=complex)
@@ -119,10 +130,15 @@ def exact_damping(structure, result, properties, indices=None, tolerance=1e-6, m
             f_new = np.sqrt(max(lam_new.real, 0.0)) / _TWO_PI
             converged = abs(f_new - f) <= tolerance * f and abs(lam_new - lam) <= tolerance * abs(lam)
             lam, f = lam_new, f_new
-        freq.append(f)
         lams.append(lam)
         vecs.append(vec)
-        zeta.append(100.0 * lam.imag / (2.0 * lam.real))
+        if analytic:
+            s_pole = 1j * np.sqrt(lam)
+            freq.append(abs(s_pole) / _TWO_PI)
+            zeta.append(-100.0 * s_pole.real / abs(s_pole))
+        else:
+            freq.append(f)
+            zeta.append(100.0 * lam.imag / (2.0 * lam.real))
         its.append(n_it)
         macs.append(best_mac)
     return ExactDamping(np.array(freq), np.array(zeta), np.array(its), np.array(macs), np.array(lams),

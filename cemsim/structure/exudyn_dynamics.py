@@ -74,7 +74,7 @@ from exudyn.rigidBodyUtilities import RotationMatrix2RotationVector, RotationVec
 from cemsim.errors import CemsimError
 from cemsim.structure.exudyn_system import ExudynSystem
 
-__all__ = ["DynamicRun", "FullModel"]
+__all__ = ["DynamicRun", "FullModel", "add_adf_strut", "strut_complex_stiffness"]
 _VERBOSE = False  # exudyn solver output, for debugging
 
 
@@ -101,11 +101,116 @@ class DynamicRun:
     callback_time_s: float
     step_size_s: float
     n_steps: int
+    cpu_time_s: float = float("nan")
 
     @property
     def real_time_factor(self):
         """Simulated time over wall-clock time (1): > 1 is faster than real time."""
         return self.simulated_time_s / self.wall_time_s
+
+
+def add_adf_strut(mbs, nodes, direction, u0, series):
+    """Add one Prony/ADF strut element between two ``NodePoint`` nodes of ``mbs`` (module docstring).
+
+    Parameters
+    ----------
+    mbs : exudyn MainSystem
+    nodes : (int, int)
+        exudyn node numbers of the strut's end nodes i, j.
+    direction : array_like, shape (3,)
+        Unit vector from i to j at the state the element linearizes about.
+    u0 : array_like, shape (6,)
+        The nodes' ODE2 coordinates (m) at that state: the element is force-free there.
+    series : PronySeries-like
+        ``k_inf``, ``stiffness`` (N/m) and ``damping`` (N s/m) of the arms.
+
+    Returns
+    -------
+    int
+        The ``NodeGenericODE2`` holding the arms' internal coordinates z_j (m).
+    """
+    n = np.asarray(direction, float)
+    k = np.asarray(series.stiffness, float)
+    c = np.asarray(series.damping, float)
+    arms = k.size
+    e = np.concatenate([-n, n])
+    K = np.zeros((6 + arms, 6 + arms))
+    K[:6, :6] = (series.k_inf + k.sum()) * np.outer(e, e)
+    K[:6, 6:] = -np.outer(e, k)
+    K[6:, :6] = K[:6, 6:].T
+    K[6:, 6:] = np.diag(k)
+    D = np.zeros_like(K)
+    D[6:, 6:] = np.diag(c)
+    zero = [0.0] * arms
+    nz = mbs.AddNode(eii.NodeGenericODE2(referenceCoordinates=zero, initialCoordinates=zero,
+                                         initialCoordinates_t=zero, numberOfODE2Coordinates=arms))
+    mbs.AddObject(eii.ObjectGenericODE2(
+        nodeNumbers=list(nodes) + [nz], massMatrix=np.zeros_like(K), stiffnessMatrix=K, dampingMatrix=D,
+        forceVector=list(map(float, K[:, :6] @ np.asarray(u0, float))),
+        visualization=eii.VObjectGenericODE2(show=False)))
+    return nz
+
+
+def strut_complex_stiffness(series, f_hz, cycles=8, steps_per_second=5600, mass_kg=5.0, settle_s=1.5):
+    """Complex stiffness (N/m) of one ADF strut element simulated by exudyn under a harmonic elongation.
+
+    The element of :func:`add_adf_strut` joins a fixed node (a 1e12 kg point) to a ``mass_kg`` point guided along
+    the strut axis (stiff lateral springs); a harmonic force F0 sin(omega t) on the point is integrated by the same
+    generalized-alpha settings as :class:`FullModel` (h = 1 / ``steps_per_second``, ``settle_s`` plus ``cycles``
+    periods), the steady-state elongation over the last ``cycles`` periods is fitted by least squares
+    (x = Im(X exp(i omega t)) + offset) and ``K* = F0 / X + m omega^2``.
+
+    Returns
+    -------
+    complex
+    """
+    SC = exu.SystemContainer()
+    mbs = SC.AddSystem()
+    ground = mbs.AddObject(eii.ObjectGround())
+    fixed = mbs.AddNode(eii.NodePoint(referenceCoordinates=[0.0, 0.0, 0.0]))
+    mbs.AddObject(eii.MassPoint(nodeNumber=fixed, mass=1e12))
+    free = mbs.AddNode(eii.NodePoint(referenceCoordinates=[1.0, 0.0, 0.0]))
+    mbs.AddObject(eii.MassPoint(nodeNumber=free, mass=float(mass_kg)))
+    marker = mbs.AddMarker(eii.MarkerNodePosition(nodeNumber=free))
+    anchor = mbs.AddMarker(eii.MarkerBodyPosition(bodyNumber=ground, localPosition=[1.0, 0.0, 0.0]))
+    mbs.AddObject(eii.ObjectConnectorCartesianSpringDamper(markerNumbers=[anchor, marker], stiffness=[0.0, 1e7, 1e7],
+                                                           visualization=eii.VObjectConnectorCartesianSpringDamper(
+                                                               show=False)))
+    add_adf_strut(mbs, (fixed, free), [1.0, 0.0, 0.0], np.zeros(6), series)
+    w = 2.0 * np.pi * float(f_hz)
+    force = 100.0
+    mbs.AddLoad(eii.LoadForceVector(markerNumber=marker, loadVector=[0.0, 0.0, 0.0],
+                                    loadVectorUserFunction=lambda mbs_, t, load: [force * np.sin(w * t), 0.0, 0.0]))
+    sensor = mbs.AddSensor(eii.SensorNode(nodeNumber=free, storeInternal=True, writeToFile=False,
+                                          outputVariableType=exu.OutputVariableType.Displacement))
+    mbs.Assemble()
+    h = 1.0 / steps_per_second
+    end = settle_s + cycles / float(f_hz)
+    steps = int(np.ceil(end / h))
+    ss = exu.SimulationSettings()
+    ss.solution.file.write = False
+    ss.solution.sensors.writePeriod = h
+    ss.timeIntegration.endTime = steps * h
+    ss.timeIntegration.numberOfSteps = steps
+    ss.timeIntegration.adaptiveStep = False
+    ss.timeIntegration.verboseMode = 0
+    ss.timeIntegration.generalizedAlpha.spectralRadius = 0.9
+    ss.timeIntegration.generalizedAlpha.computeInitialAccelerations = False
+    ss.timeIntegration.newton.useModifiedNewton = True
+    ss.linearSolver.solverType = exu.LinearSolverType.EigenSparse
+    ss.show.computationTime = False
+    printing = exu.config.printToConsole
+    try:
+        exu.config.printToConsole = False
+        mbs.SolveDynamic(ss)
+    finally:
+        exu.config.printToConsole = printing
+    data = np.asarray(mbs.GetSensorStoredData(sensor))
+    t, x = data[:, 0], data[:, 1]
+    sel = t >= steps * h - cycles / float(f_hz)
+    A = np.column_stack([np.sin(w * t[sel]), np.cos(w * t[sel]), np.ones(int(sel.sum()))])
+    a, b, _ = np.linalg.lstsq(A, x[sel], rcond=None)[0]
+    return complex(force / (a + 1j * b) + mass_kg * w * w)
 
 
 class FullModel:
@@ -195,25 +300,10 @@ class FullModel:
             a, b = layout.member_nodes[m]
             n = xyz[b] - xyz[a]
             n = n / np.linalg.norm(n)
-            k = np.asarray(series.stiffness, float)
-            c = np.asarray(series.damping, float)
-            arms = k.size
-            e = np.concatenate([-n, n])
-            K = np.zeros((6 + arms, 6 + arms))
-            K[:6, :6] = (series.k_inf + k.sum()) * np.outer(e, e)
-            K[:6, 6:] = -np.outer(e, k)
-            K[6:, :6] = K[:6, 6:].T
-            K[6:, 6:] = np.diag(k)
-            D = np.zeros_like(K)
-            D[6:, 6:] = np.diag(c)
             nodes = [self.system.node_numbers[a], self.system.node_numbers[b]]
             u0 = np.concatenate([self.q0[mbs.systemData.GetNodeLTGODE2(nd)] for nd in nodes])
-            zero = [0.0] * arms
-            nz = mbs.AddNode(eii.NodeGenericODE2(referenceCoordinates=zero, initialCoordinates=zero,
-                                                 initialCoordinates_t=zero, numberOfODE2Coordinates=arms))
-            mbs.AddObject(eii.ObjectGenericODE2(
-                nodeNumbers=nodes + [nz], massMatrix=np.zeros_like(K), stiffnessMatrix=K, dampingMatrix=D,
-                forceVector=list(map(float, K[:, :6] @ u0)), visualization=eii.VObjectGenericODE2(show=False)))
+            nz = add_adf_strut(mbs, nodes, n, u0, series)
+            arms = len(series.stiffness)
             self.internal_nodes.append(nz)
             self.n_internal += arms
 
@@ -365,6 +455,7 @@ class FullModel:
         settings = self._settings(h, n_samples * steps_per_sample, spectral_radius, newton_tolerance)
         printing = exu.config.printToConsole
         t0 = time.perf_counter()
+        c0 = time.process_time()
         try:
             exu.config.printToConsole = _VERBOSE
             ok = mbs.SolveDynamic(settings)
@@ -376,8 +467,9 @@ class FullModel:
             exu.config.printToConsole = printing
             mbs.SetPreStepUserFunction(0)
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         if not ok:
             raise CemsimError("exudyn's time integration did not converge")
         if state["next"] != n_samples:
             raise CemsimError(f"internal: {state['next']} of {n_samples} samples were taken")
-        return DynamicRun(n_samples * sample_period, wall, state["callback"], h, n_samples * steps_per_sample)
+        return DynamicRun(n_samples * sample_period, wall, state["callback"], h, n_samples * steps_per_sample, cpu)
