@@ -156,6 +156,8 @@ def _build_parser():
                    help="frequency-domain check (the only one so far): direct sparse solves vs modal sums")
     p.add_argument("--damped", default="phase2_60", metavar="LAYOUT",
                    help="damper layout for the damped check (default phase2_60); 'none' skips it")
+    p.add_argument("--no-adf", action="store_true",
+                   help="skip the damped full exudyn model (ADF struts) against the direct solves")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("plant", help="modal state-space plant summary (states, signals, modes, sample rate)")
@@ -164,11 +166,17 @@ def _build_parser():
                    help="damped plant: banded MSE modes of this damper layout (e.g. phase2_60)")
     p.add_argument("--ids", action="store_true",
                    help="apply the identified frequencies/damping (Table 2.1, or Table 2.3 with --damped)")
+    p.add_argument("--form", choices=("mse", "adf"), default="mse",
+                   help="damped plant form: real modes + MSE modal damping (default, the report's) or the reduced "
+                        "ADF model (struts as Prony/ADF elements in modal coordinates, measured properties; with "
+                        "--ids: Table 2.1's inherent damping on top)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("openloop", help="predicted open-loop RMS LOS for random thruster disturbances (Table 3.1)")
     _add_model(p)
     p.add_argument("--damped", default=None, metavar="LAYOUT", help="also the passively damped plant (Table 4.17)")
+    p.add_argument("--form", choices=("mse", "adf"), default="mse",
+                   help="damped plant form: MSE modal damping (default) or the reduced ADF model")
     p.add_argument("--intensity", type=_positive_float, default=None, metavar="W",
                    help="white-noise intensity at the 1-10 Hz filter input (V^2 s); default: calibrated so that "
                         "the undamped OSS #1 x LOS is 167.3 arc-sec")
@@ -513,9 +521,28 @@ def _crosscheck(args):
     if args.damped.lower() != "none":
         results["damped"] = frequency_crosscheck(structure, layout=args.damped)
         results["damped_real_modes_mse"] = frequency_crosscheck(structure, layout=args.damped, complex_modes=False)
+    adf = None
+    if args.damped.lower() != "none" and not args.no_adf:  # the damped full model with ADF struts (issue 14)
+        from cemsim.crosscheck import damped_full_crosscheck
+        from cemsim.damping.adf import prony_dampers
+
+        adf = damped_full_crosscheck(structure, prony_dampers(structure, args.damped, "measured"))
     if args.json:
-        print(json.dumps({k: r.as_dict() for k, r in results.items()}, indent=2))
+        out = {k: r.as_dict() for k, r in results.items()}
+        if adf is not None:
+            out["damped_full_adf"] = adf.as_dict()
+        print(json.dumps(out, indent=2))
         return 0
+    if adf is not None:
+        print(f"\ndamped full exudyn model ({adf.dampers}) vs the direct complex-stiffness solves: peak of sigma_max "
+              "near each ADF pole 1-10 Hz")
+        print(f"{'mode':>4} {'Hz':>7} {'zeta %':>6}  {'outputs':<15} {'full':>11} {'vs Prony law':>12} "
+              f"{'vs band data':>12}")
+        for p in adf.peaks:
+            print(f"{p['mode']:>4} {p['freq_hz']:7.3f} {p['damping_pct']:6.2f}  {p['outputs']:<15} "
+                  f"{p['peak_full']:11.4e} {p['error_vs_prony_pct']:11.4f}% {p['error_vs_bands_pct']:11.3f}%")
+        print(f"max error vs the Prony law {adf.max_error_vs_prony_pct:.4f} %, vs the band data "
+              f"{adf.max_error_vs_bands_pct:.3f} % (below 2 Hz the band data are extrapolated differently)")
     labels = {"undamped": "undamped (uniform loss factor 0.002 in both models)",
               "damped": f"damped, {args.damped}: complex modes of the damped structure",
               "damped_real_modes_mse": f"damped, {args.damped}: real modes with MSE damping (the report's plant)"}
@@ -544,7 +571,9 @@ def _plant(args):
     from cemsim.structure import build_structure
 
     structure = build_structure(args.model)
-    if args.damped is not None:
+    if args.damped is not None and args.form == "adf":
+        plant = damped_plant(structure, args.damped, inherent=args.ids, form="adf")
+    elif args.damped is not None:
         plant = damped_plant(structure, args.damped, identified=args.ids)
     else:
         plant = plant_from_modes(solve_modes(structure), identified=args.ids)
@@ -574,7 +603,8 @@ def _openloop(args):
     from cemsim.openloop import KEYS, TABLE_3_1, TABLE_4_17, open_loop_rms
     from cemsim.structure import build_structure
 
-    result = open_loop_rms(build_structure(args.model), damped=args.damped, intensity=args.intensity)
+    result = open_loop_rms(build_structure(args.model), damped=args.damped, intensity=args.intensity,
+                           form=args.form)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -584,7 +614,9 @@ def _openloop(args):
     if result["fitted_ratios"]:
         print(f"(the model was calibrated to Table 3.1's ratios of {', '.join(result['fitted_ratios'])} to oss1x: "
               "those undamped values are fitted, not predicted; the damped ones are predictions)")
-    if result["damped"]:
+    if result["damped"] and result["damped"].get("form") == "adf":
+        print("(damped: the reduced ADF model, the struts' damping on Table 2.1's identified inherent damping)")
+    elif result["damped"]:
         print("(damped: the MSE added damping on Table 2.1's identified inherent damping, the undamped basis)")
     head = f"{'output':<8} {'cemsim':>8} {'T3.1 pred':>10} {'ratio':>6} {'T3.1 meas':>10}"
     if result["damped"]:

@@ -50,7 +50,7 @@ def fitted_ratios(structure):
     return sorted(str(t["output"]) for t in targets if t.get("reference") == CALIBRATION_TARGET[0])
 
 
-def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identified=True, modes=None):
+def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identified=True, modes=None, form="mse"):
     """Open-loop RMS LOS (arc-sec) for band-limited random thruster commands.
 
     Parameters
@@ -69,6 +69,10 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
         Undamped plant with Table 2.1's identified frequencies and damping (as the report's predictions).
     modes : cemsim.modal.Modes, optional
         The undamped modes of ``structure`` when the caller has them (solved otherwise).
+    form : {"mse", "adf"}
+        Damped plant form (:func:`cemsim.plant.damped_plant`): MSE modal damping, or the reduced ADF model (the
+        struts' measured Prony laws in modal coordinates; with ``identified``, Table 2.1's inherent damping on the
+        tracked modes).
 
     Returns
     -------
@@ -97,9 +101,9 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
            "ratio_to_table_3_1": {k: rms[k] / TABLE_3_1["predicted"][k] for k in KEYS}, "damped": None,
            "fitted_ratios": fitted_ratios(structure)}
     if damped:
-        dplant = damped_plant(structure, layout=damped, inherent=identified, undamped_modes=modes)
+        dplant = damped_plant(structure, layout=damped, inherent=identified, undamped_modes=modes, form=form)
         drms = _los_rms(dplant, intensity, filter_order)
-        out["damped"] = {"layout": damped, "rms_arcsec": drms,
+        out["damped"] = {"layout": damped, "form": form, "rms_arcsec": drms,
                          "ratio_to_table_4_17": {k: drms[k] / TABLE_4_17["predicted_damped"][k] for k in KEYS},
                          "reduction": {k: 1.0 - drms[k] / rms[k] for k in KEYS}}
     return out

@@ -82,6 +82,7 @@ def test_damped_full_model_frf_peaks_match_the_direct_complex_stiffness_solve(st
 
 
 # c. ----------------------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_adf_reduced_poles_match_the_exact_complex_modes(structure, dampers, adf):
     from cemsim.damping.complex_modes import exact_damping
     from cemsim.damping.data import load_bands, load_layout
@@ -141,6 +142,7 @@ def test_band_source_refuses_another_temperature_and_design_fits(structure):
 
 
 # d. ----------------------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_damped_full_model_and_adf_reduced_model_agree_in_time(structure, dampers, full_model):
     forces = fs.band_limited_forces(int(2.0 * fs.SAMPLE_RATE_HZ), band_hz=10.0, rms_n=1.0, seed=1)
     full = fs.simulate_full(structure, forces, full_model=full_model, dampers=dampers)
