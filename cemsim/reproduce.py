@@ -618,6 +618,49 @@ def _sensitivity_section(definition, out):
     return lines, result.as_dict()
 
 
+
+def _damped_models_section(structure, damping):
+    """Section 13 (issue 14): the damped article's models side by side for report modes 7-11 and 20-23."""
+    from cemsim.damping.study import report_damping
+    from cemsim.plant.build import damped_plant
+
+    adf = damped_plant(structure, "phase2_60", form="adf", base_damping=0.0)
+    poles = -adf.zeta * adf.omega + 1j * adf.omega * np.sqrt(1 - adf.zeta ** 2)
+    _, rf, rz = report_damping("measured")
+    lines = ["", "## 13. The damped article's models: MSE, exact complex modes, reduced ADF model (beyond the report)",
+             "", "Added damping (%) of phase2_60 with the measured properties (Table 4.12, 75 °F): banded MSE (eq. "
+             "4.19, the report's form), the exact complex modes (band data at the real frequency), and the pole of "
+             "the reduced ADF model (modes < 30 Hz + the struts' residual vectors + one state per Maxwell arm; the "
+             "struts' Prony laws; the pole nearest the exact complex mode). Table 4.13 beside. The full damped exudyn "
+             "model's poles equal the ADF model's to < 0.1 % (tests/test_adf.py) and are not repeated here.", "",
+             "| report mode | Table 4.13 % | cemsim mode | Hz | MSE % | exact % | ADF pole Hz | ADF pole % | "
+             "ADF / MSE |", "|---|---|---|---|---|---|---|---|---|"]
+    rows = []
+    for r in damping["table_4_13"]:
+        index = r["report_index"]
+        if index < 7 or r.get("index") is None:
+            continue
+        k = r["index"] - 1
+        mse_row = damping["mse_modes"][k]
+        exact = r.get("exact_pct")
+        f_exact = mse_row.get("exact_freq_hz") or r["freq_hz"]
+        target = 2 * np.pi * f_exact * (1j - (exact or r["added_pct"]) / 100.0)
+        j = int(np.argmin(np.abs(poles - target)))
+        z_adf = 100 * float(adf.zeta[j])
+        rows.append({"report_index": index, "table_4_13_pct": rz[index - 1], "index": r["index"],
+                     "freq_hz": r["freq_hz"], "mse_pct": r["added_pct"], "exact_pct": exact,
+                     "adf_freq_hz": float(adf.freq_hz[j]), "adf_pct": z_adf})
+        lines.append(f"| {index} | {rz[index - 1]:.2f} | {r['index']} | {r['freq_hz']:.3f} | {r['added_pct']:.2f} | "
+                     f"{_fmt(exact, '.2f')} | {adf.freq_hz[j]:.3f} | {z_adf:.2f} | {z_adf / r['added_pct']:.2f} |")
+    cluster = [k for k in range(adf.n_modes) if 12.2 < adf.freq_hz[k] < 12.5 and adf.zeta[k] > 0.002]
+    lines += ["", "The 12.3 Hz cable cluster: ADF poles with more than 0.2 % damping at "
+              + ", ".join(f"{adf.freq_hz[k]:.3f} Hz ({100 * adf.zeta[k]:.2f} %)" for k in cluster)
+              + "; the MSE modes there are listed in section 4's machinery (`cemsim mse`)."]
+    return lines, {"modes": rows, "adf_cluster_12_3_hz": [{"freq_hz": float(adf.freq_hz[k]),
+                                                             "damping_pct": float(100 * adf.zeta[k])}
+                                                            for k in cluster]}
+
+
 def reproduce(out="reproduction", progress=True, model=None):
     """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
 
@@ -686,6 +729,8 @@ def reproduce(out="reproduction", progress=True, model=None):
     steps.step("parameter sensitivity")
     sensitivity_lines, sensitivity = _sensitivity_section(definition, out)
     lines += sensitivity_lines
+    damped_models_lines, damped_models = _damped_models_section(structure, damping)
+    lines += damped_models_lines
     steps.step("pictures")
     picture = None
     try:
@@ -723,7 +768,7 @@ def reproduce(out="reproduction", progress=True, model=None):
         "table_2_1": [m.as_dict() for m in matches], "table_4_7": energy, "damping": damping, "crosscheck": check,
         "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "tuned_weights": tuned,
         "time_domain": time_domain, "whatif_groups": whatif, "parameter_sensitivity": sensitivity,
-        "seconds": elapsed,
+        "seconds": elapsed, "damped_models": damped_models,
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
