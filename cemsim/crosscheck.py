@@ -48,11 +48,13 @@ def station_matrices(structure):
     ndof = structure.ndof
     B = np.zeros((ndof, len(d.thrusters)))
     for j, t in enumerate(sorted(d.thrusters, key=lambda s: s.index)):
-        B[structure.node_dofs(t.node), j] = t.direction
+        for n, w in t.points:  # a centroid station shares its force equally
+            B[structure.node_dofs(n), j] += w * t.direction
     rows, names, is_accel = [], [], []
     for a in sorted(d.accelerometers, key=lambda s: s.index):
         c = np.zeros(ndof)
-        c[structure.node_dofs(a.node)] = a.direction
+        for n, w in a.points:  # a centroid station senses the average motion
+            c[structure.node_dofs(n)] += w * a.direction
         rows.append(c)
         names.append(f"accel_{a.index}")
         is_accel.append(True)

@@ -119,7 +119,7 @@ def _station_rows(structure, stations, phi, rotation_method):
     for st in stations:
         u = np.asarray(st.direction, float)
         u = u / np.linalg.norm(u)
-        h.append(u @ phi[structure.node_dofs(st.node)])
+        h.append(u @ sum(w * phi[structure.node_dofs(n)] for n, w in st.points))
         axis = np.cross(_DOWN, u)
         norm = np.linalg.norm(axis)
         if norm < 1e-9:

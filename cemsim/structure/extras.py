@@ -1,6 +1,7 @@
 """Checks of a model file's ``[extras]`` tables that later stages read: the report's reference modes
 (``reference_modes``, ``calibration_targets``), strain-energy targets (``energy_targets``) and open-loop LOS ratio
-targets (``los_ratio_targets``). Other ``[extras]`` keys stay free-form.
+targets (``los_ratio_targets``), the station options of :mod:`cemsim.stations` (``station_options``,
+``station_distinct_axes``). Other ``[extras]`` keys stay free-form.
 
 The entries are read with the loader's strict table reader (unknown and missing keys), and a bad one is a
 :class:`ModelFileError` naming ``extras.<table>[i].<key>``. Their numbers must be plain finite numbers: the later
@@ -44,9 +45,9 @@ def _text(r, name, choices=None, required=False):
     return x
 
 
-def check_extras(ctx, extras, groups):
+def check_extras(ctx, extras, groups, payloads=None):
     """Check the known ``[extras]`` tables of a model file (``ctx``: the loader's context, for the file name);
-    ``groups``: the model's member group names."""
+    ``groups``: the model's member group names; ``payloads``: its payload names -> attach node names."""
     top = _Reader(ctx, extras, "extras")
     for table in ("reference_modes", "calibration_targets"):
         seen = set()
@@ -81,3 +82,29 @@ def check_extras(ctx, extras, groups):
         _number(r, "weight", 0.0, closed=True)
         _text(r, "source")
         r.done()
+    seen = set()
+    for r in top.subs("station_options"):
+        pair = r.int("pair", minimum=1)
+        if pair in seen:
+            r.fail("pair", f"pair {pair} is listed twice")
+        seen.add(pair)
+        plate = _text(r, "plate", set(payloads or ()), required=True)
+        for key, allowed in (("axes", ("x", "y", "z")), ("points", None)):
+            values = r.raw(key)
+            if not isinstance(values, list) or not values or not all(isinstance(v, str) for v in values):
+                r.fail(key, "must be a non-empty list of strings")
+            if len(set(values)) != len(values):
+                r.fail(key, "lists a value twice")
+            for v in values:
+                if allowed is not None and v not in allowed:
+                    r.fail(key, f"{v!r} is not one of {', '.join(allowed)} (the sign of an axis is a relabeling)")
+                if allowed is None and v not in ("corners", "centre") and v not in (payloads or {}).get(plate, ()):
+                    r.fail(key, f"{v!r} is not 'corners', 'centre' or an attach node of payload {plate!r}")
+        _text(r, "source", required=True)
+        r.done()
+    rule = top.sub("station_distinct_axes", None)
+    if rule is not None:
+        if not isinstance(rule.raw("value"), bool):
+            rule.fail("value", "must be true or false")
+        _text(rule, "source", required=True)
+        rule.done()

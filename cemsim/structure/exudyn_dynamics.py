@@ -114,13 +114,16 @@ class FullModel:
         # thruster loads along fixed global directions (a follower force differs to second order only)
         self.thrusters = sorted(definition.thrusters, key=lambda s: s.index)
         self.loads = []
+        self._load_share = []  # (thruster position, weight) of each load: a centroid station shares its force
         self._directions = []
-        for t in self.thrusters:
-            node = definition.node_index(t.node)
+        for j, t in enumerate(self.thrusters):
             u = np.asarray(t.direction, float)
             self._directions.append(u / np.linalg.norm(u))
-            self.loads.append(mbs.AddLoad(eii.LoadForceVector(markerNumber=self.system.node_markers[node],
-                                                              loadVector=[0.0, 0.0, 0.0])))
+            for name, weight in t.points:
+                node = definition.node_index(name)
+                self.loads.append(mbs.AddLoad(eii.LoadForceVector(markerNumber=self.system.node_markers[node],
+                                                                  loadVector=[0.0, 0.0, 0.0])))
+                self._load_share.append((j, weight))
         self._directions = np.array(self._directions)
         mbs.Assemble()
         self.mapping = self.system.coordinate_map()
@@ -228,6 +231,7 @@ class FullModel:
         state = {"next": 0, "callback": 0.0}
         directions = self._directions
         loads = self.loads
+        shares = self._load_share
 
         def pre_step(mbs_, t):
             try:
@@ -244,8 +248,8 @@ class FullModel:
             t0 = time.perf_counter()
             x, a = self.read_state()
             forces = np.asarray(callback(k, x, a), float)
-            for load, f, u in zip(loads, forces, directions):
-                mbs_.SetLoadParameter(load, "loadVector", list(map(float, f * u)))
+            for load, (j, weight) in zip(loads, shares):
+                mbs_.SetLoadParameter(load, "loadVector", list(map(float, weight * forces[j] * directions[j])))
             state["next"] = k + 1
             state["callback"] += time.perf_counter() - t0
             return True

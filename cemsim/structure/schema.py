@@ -129,6 +129,16 @@ class StationDef:
     direction: np.ndarray
     mount_angle_deg: float = 0.0  # alpha of eq. 2.4: the axis' angle from the horizontal plane (deg)
     name: str = ""
+    #: a station at the centroid of several nodes (e.g. the centre of a rigid plate, the centroid of its attach
+    #: nodes): its force is shared equally among them and its motion is their average; ``node`` is the first
+    #: of them (its payload gives the rotation of the gravity term). Empty: the station is at ``node``.
+    nodes: tuple[str, ...] = ()
+
+    @property
+    def points(self):
+        """((node, weight), ...): where the station acts and senses, weights summing to 1."""
+        names = self.nodes or (self.node,)
+        return tuple((n, 1.0 / len(names)) for n in names)
 
 
 @dataclass(frozen=True)
@@ -477,7 +487,7 @@ def model_from_dict(raw, file="<dict>"):
         raise ModelFileError(file, None, "the model has no nodes")
     from cemsim.structure.extras import check_extras
 
-    check_extras(ctx, extras, {m.group for m in builder.members})
+    check_extras(ctx, extras, {m.group for m in builder.members}, {p.name: p.attach for p in payloads})
     return ModelDefinition(
         name=name, description=description, source_path=str(file), units=ctx.units, gravity=gravity,
         node_names=tuple(builder.names), node_xyz=np.array(builder.xyz, float).reshape(-1, 3),
@@ -833,7 +843,24 @@ class _Builder:
                         device["id"], device["group"], device["stiffness"], device["lateral"], device["mass"])
 
     def station(self, r, accelerometer=False):
-        idx = self.node(r, "node")
+        nodes = ()
+        if r.has("nodes"):  # at the centroid of several nodes (the centre of a plate)
+            if r.has("node"):
+                r.fail("nodes", "give node (one node) or nodes (their centroid), not both")
+            names = r.raw("nodes")
+            if not isinstance(names, list) or len(names) < 2 or not all(isinstance(n, str) for n in names):
+                r.fail("nodes", "must be a list of at least two node names (the station is at their centroid)")
+            index_of = []
+            for n in names:
+                i = self.resolve(n)
+                if i is None:
+                    r.fail("nodes", f"unknown node {n!r}")
+                index_of.append(i)
+            if len(set(index_of)) != len(index_of):
+                r.fail("nodes", "names a node twice")
+            idx, nodes = index_of[0], tuple(self.names[i] for i in index_of)
+        else:
+            idx = self.node(r, "node")
         index, direction = r.int("index", minimum=1), r.vector("direction", unit=True)
         # the mount angle alpha of eq. 2.4 is the output axis' angle from the horizontal plane (z is up):
         # the direction fixes it, so a given value must agree (the gravity term uses cos alpha)
@@ -844,7 +871,7 @@ class _Builder:
             if not abs(mount) <= 90.0 or abs(abs(mount) - abs(elevation)) > 0.5:  # (up or down alike)
                 r.fail("mount_angle_deg", f"{mount:g} deg disagrees with the direction {list(direction)}, whose "
                                           f"angle from the horizontal plane is {elevation:.1f} deg")
-        st = StationDef(index, self.names[idx], direction, mount, r.str("name", ""))
+        st = StationDef(index, self.names[idx], direction, mount, r.str("name", ""), nodes)
         r.done()
         return st
 

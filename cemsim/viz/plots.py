@@ -113,7 +113,7 @@ def plot_model(model=None, out="model.png", cable_clip_in=80.0):
     arrow = 0.05 * span
     for stations, c, label in ((definition.thrusters, "red", "T"), (definition.accelerometers, "blue", "A")):
         for st in stations:
-            p = xyz[index[st.node]]
+            p = sum(w * xyz[index[n]] for n, w in st.points)
             d = st.direction * arrow * (1.0 if label == "T" else 0.7)
             ax.quiver(*p, *d, color=c, lw=1.5, arrow_length_ratio=0.3)
             ax.text(*(p + d * 1.15), f"{label}{st.index}", color=c, fontsize=7)
