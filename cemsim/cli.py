@@ -287,6 +287,23 @@ def _build_parser():
                    help="frf: output:input pairs, e.g. accel_3:thruster_3,oss1_x:thruster_1")
     p.add_argument("--fmin", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: lowest Hz (0.05)")
     p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: highest Hz (30)")
+
+    # stations (issue 15): the station options of a model and, with --evaluate, the station study
+    p = sub.add_parser("stations", help="the thruster/accelerometer station options the model declares and, with "
+                                        "--evaluate, the search on the report's closed-loop evidence (Tables 3.1, "
+                                        "3.2, 3.4) validated on held-out tables (3.3, 3.5-3.7, 4.17, 4.18)")
+    _add_model(p)
+    p.add_argument("--evaluate", action="store_true",
+                   help="search the combinations and evaluate the calibration and held-out evidence (minutes)")
+    p.add_argument("--plates", default=None, metavar="NAME,...",
+                   help="--evaluate: search only these plates (payload names; default all)")
+    p.add_argument("--max-sweeps", type=int, default=3, metavar="N",
+                   help="--evaluate: sweeps over the plates at most (default 3)")
+    p.add_argument("--max-expensive", type=int, default=20, metavar="N",
+                   help="--evaluate: per plate step at most N candidates get the A1.4 evidence, in order of their "
+                        "cheap cost (default 20)")
+    _add_workers(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
     return parser
 
 
@@ -995,11 +1012,60 @@ def _record(args):
     return 0
 
 
+def _stations(args):
+    from cemsim.stations import current_stations, search_stations, station_options, stations_label
+    from cemsim.structure import load_model
+
+    _check_workers(args)
+    if args.max_sweeps < 1:
+        raise CemsimError(f"--max-sweeps must be >= 1, got {args.max_sweeps}")
+    if args.max_expensive < 1:
+        raise CemsimError(f"--max-expensive must be >= 1, got {args.max_expensive}")
+    if not args.evaluate and (args.plates or args.workers or args.scheduler):
+        raise CemsimError("--plates, --workers and --scheduler belong to --evaluate")
+    definition = load_model(args.model)
+    options = station_options(definition)
+    today = current_stations(definition, options)
+    if not args.evaluate:
+        if args.json:
+            print(json.dumps({"model": definition.name, "stations": {str(p): c.as_dict() for p, c in today.items()},
+                              "combinations": options.count(), "distinct_axes": options.distinct_axes,
+                              "candidates": {str(p): {"plate": cs[0].plate, "source": options.sources[p],
+                                                      "placements": [c.label for c in cs]}
+                                             for p, cs in options.pairs.items()}}, indent=2))
+            return 0
+        print(f"Station options of {definition.name} (models/README.md, 'Station options'):")
+        print(options.table())
+        print(f"the model's stations: {stations_label(today)}")
+        return 0
+    plates = None if args.plates is None else _comma_items(args.plates, "--plates", "plate names",
+                                                            "forward_plate,tower_plate")
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure
+
+    modes = solve_modes(build_structure(definition, cross_check=False))
+    with _dask_client(args) as client:
+        study = search_stations(modes, client=client, progress=not args.json, max_sweeps=args.max_sweeps,
+                                max_expensive=args.max_expensive, plates=plates)
+    if args.json:
+        print(json.dumps(study.as_dict(), indent=2))
+        return 0
+    c = study.counts
+    print(f"Station study of {study.model}: {study.options['combinations']:,} combinations; block-coordinate "
+          f"descent over {', '.join(study.options['plates'])} ({len(study.steps)} plate steps, {study.backend}): "
+          f"{c['cheap']} candidates with the cheap evidence (Tables 3.4, 3.1), {c['expensive']} with A1.4 (Table "
+          f"3.2); dropped: {c['pruned_unstable']} unstable, {c['pruned_by_bound']} by the bound, {c['cut_by_cap']} "
+          f"by the cap; {study.timing_s['wall']:.0f} s wall")
+    print(study.table())
+    return 0
+
+
 _COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate, "whatif": _whatif,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
              "dampers": _dampers, "plot": _plot, "view": _view, "record": _record,
              "sensitivity": _sensitivity}
+_COMMANDS["stations"] = _stations
 
 
 def main(argv=None):

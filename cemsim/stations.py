@@ -626,7 +626,7 @@ class StationStudy:
         return "\n".join(lines)
 
 
-def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max_expensive=8, plates=None,
+def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max_expensive=20, plates=None,
                     validate_top=4, damped=None):
     """Search the station combinations of a model's options on the calibration evidence, then apply the
     adoption rule on the held-out evidence.
@@ -732,6 +732,7 @@ def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max
     top = [winner] + [_stations_of(r, options) for r in ranked if _key(_stations_of(r, options)) != _key(winner)]
     run(top[:1 + validate_top], "validation", "held-out")
     best = seen[_key(winner)]
+    ranked = sorted([r for r in seen.values() if "a14" in r], key=lambda r: r["cost"])
     adopt, rule = adoption(today["validation"]["metric"], best["validation"]["metric"])
     timing = {"wall": time.perf_counter() - t_wall, "cpu_main_process": time.process_time() - t_cpu,
               "cpu_evaluations": float(sum(r.get("seconds", 0.0) for r in seen.values()))}
