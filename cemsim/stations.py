@@ -563,7 +563,7 @@ def evaluate_candidate(modes, stations, stage="cheap", damped=None, evidence=Non
     return ev
 
 
-def _evaluate_case(modes, damped, case, stage):
+def _evaluate_case(case, modes, damped, stage):
     """Module-level (picklable) task of the search: ``case`` = (stations, known evidence)."""
     stations, known = case
     return evaluate_candidate(modes, stations, stage, damped=damped, evidence=known)
@@ -669,6 +669,10 @@ def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max
     if damped is None:
         damped = damped_modal_data(modes.structure, "phase2_60")
     start = current_stations(definition, options)
+    # the modes and damped data go to every worker once, for the whole search: scattering the same objects again
+    # in every evaluate_cases call reuses their content-hashed keys while the previous call releases them (dask
+    # then cancels tasks for "lost dependencies", seen here)
+    shared = (modes, damped) if client is None else tuple(client.scatter([modes, damped], broadcast=True))
     seen = {}
     counts = {"cheap": 0, "expensive": 0, "pruned_unstable": 0, "pruned_by_bound": 0, "cut_by_cap": 0}
     backend = "serial"
@@ -678,8 +682,8 @@ def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max
         todo = [c for c in cases if _key(c) not in seen or not _has(seen[_key(c)], stage)]
         if todo:
             results, backend = evaluate_cases(_evaluate_case, [(c, _known(seen.get(_key(c)))) for c in todo],
-                                              shared=(modes, damped), extra=(stage,), client=client,
-                                              progress=progress, desc=desc, unit="candidate")
+                                              extra=(*shared, stage), client=client, progress=progress, desc=desc,
+                                              unit="candidate")
             for c, r in zip(todo, results):
                 seen[_key(c)] = r
         return [seen[_key(c)] for c in cases]
