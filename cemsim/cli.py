@@ -1040,6 +1040,10 @@ def _stations(args):
         return 0
     plates = None if args.plates is None else _comma_items(args.plates, "--plates", "plate names",
                                                             "forward_plate,tower_plate")
+    unknown = [p for p in plates or () if p not in options.plates]
+    if unknown:
+        raise CemsimError(f"--plates: no station options on plate {unknown[0]!r} (plates: "
+                          f"{', '.join(options.plates)})")
     from cemsim.modal import solve_modes
     from cemsim.structure import build_structure
 

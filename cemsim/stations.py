@@ -195,17 +195,17 @@ def _points(points, attach, file, key):
 
 
 def current_stations(definition, options=None):
-    """The model's own stations as placements (pair -> :class:`Placement`), each matched to its allowed option
-    (a sign flip or a rigid-plate twin counts as the same placement)."""
+    """The model's own stations as placements (pair -> :class:`Placement`) of the pairs ``options`` covers, each
+    matched to its allowed option (a sign flip or a rigid-plate twin counts as the same placement)."""
     options = station_options(definition) if options is None else options
     out = {}
     for t in definition.thrusters:
         if t.index not in options.pairs:
-            raise CemsimError(f"{definition.name}: thruster {t.index} has no station options")
+            continue
         axis = _axis_of(t.direction)
         point = "centre" if t.nodes else t.node
         label = f"{axis}@{point}"
-        label = options.equivalent[t.index].get(label, label)
+        label = options.equivalent.get(t.index, {}).get(label, label)
         match = [c for c in options.pairs[t.index] if c.label == label]
         if axis is None or not match:
             raise CemsimError(f"{definition.name}: thruster {t.index} ({t.node}, direction {list(t.direction)}) is "
@@ -454,8 +454,12 @@ def _ms(values):
     return float(np.mean(v ** 2)) if v.size else 0.0
 
 
-def calibration_terms(evidence):
+def calibration_terms(evidence, reference=None):
     """The calibration cost's terms per group (natural logs), from :func:`evaluate_candidate`'s evidence.
+
+    ``reference``: another candidate's evidence taken as "the report" instead of the report's tables (every term
+    is ln of ours over the report's, so the difference of two candidates' terms is ln of ours over theirs): a
+    test with a known answer.
 
     - Table 3.4 (per design): ln(E[u_i^2] / 0.5 V^2) on every loop with a positive gain (LVF 1.1's loop 6 has
       gain 0 and no command): SANDY enforced the limit on every loop, and an H2 optimum of collocated rate
@@ -488,14 +492,22 @@ def calibration_terms(evidence):
         else:
             for g in CALIBRATION_GROUPS[3:]:
                 terms[g] = None
+    if reference is not None:
+        ref = calibration_terms(reference)
+        for g, t in terms.items():
+            if t is not None and g in ref:
+                if ref[g] is None or len(ref[g]) != len(t):
+                    raise CemsimError(f"the reference evidence has no comparable {g} (unstable or another loop set)")
+                terms[g] = [a - b for a, b in zip(t, ref[g])]
     return terms
 
 
-def calibration_cost(evidence, groups=CALIBRATION_GROUPS):
+def calibration_cost(evidence, groups=CALIBRATION_GROUPS, reference=None):
     """J = sum over the calibration groups of the mean squared log ratio (:func:`calibration_terms`); inf when a
     Table 3.4 design or A1.4 is unstable on the candidate (the report flew them). Groups without evidence yet
-    count 0, so the cost of the cheap groups alone is a lower bound of the whole."""
-    terms = calibration_terms(evidence)
+    count 0, so the cost of the cheap groups alone is a lower bound of the whole. ``reference``: as
+    :func:`calibration_terms`."""
+    terms = calibration_terms(evidence, reference)
     total = 0.0
     for g in groups:
         if g not in terms:
@@ -538,11 +550,11 @@ def adoption(today, candidate):
 # --------------------------------------------------------------------------------------------------------------
 # Evaluation of a candidate and the search
 # --------------------------------------------------------------------------------------------------------------
-def evaluate_candidate(modes, stations, stage="cheap", damped=None, evidence=None):
+def evaluate_candidate(modes, stations, stage="cheap", damped=None, evidence=None, reference=None):
     """The evidence of one candidate (pair -> :class:`Placement`) up to ``stage``: ``"cheap"`` (Tables 3.4 and
     3.1), ``"calibration"`` (+ A1.4, Table 3.2) or ``"validation"`` (+ the held-out set; needs ``damped``).
     ``evidence``: what is known already (not recomputed). A JSON-ready dict with ``cost`` (the calibration cost
-    of what is computed) and ``seconds`` (CPU)."""
+    of what is computed) and ``seconds`` (CPU). ``reference``: as :func:`calibration_terms`."""
     t0 = time.process_time()
     ev = dict(evidence or {})
     cm = candidate_modes(modes, stations)
@@ -555,18 +567,18 @@ def evaluate_candidate(modes, stations, stage="cheap", damped=None, evidence=Non
         ev["a14"] = a14_evidence(cm, ev["openloop"])
     if stage == "validation" and "validation" not in ev:
         ev["validation"] = validation_evidence(cm, damped, ev["openloop"])
-    ev["cost"] = calibration_cost(ev)
-    ev["cost_cheap"] = calibration_cost(ev, CHEAP_GROUPS)
+    ev["cost"] = calibration_cost(ev, reference=reference)
+    ev["cost_cheap"] = calibration_cost(ev, CHEAP_GROUPS, reference=reference)
     ev["seconds"] = ev.get("seconds", 0.0) + time.process_time() - t0
     ev["stations"] = {str(p): stations[p].as_dict() for p in sorted(stations)}
     ev["name"] = stations_label(stations)
     return ev
 
 
-def _evaluate_case(case, modes, damped, stage):
+def _evaluate_case(case, modes, damped, stage, reference):
     """Module-level (picklable) task of the search: ``case`` = (stations, known evidence)."""
     stations, known = case
-    return evaluate_candidate(modes, stations, stage, damped=damped, evidence=known)
+    return evaluate_candidate(modes, stations, stage, damped=damped, evidence=known, reference=reference)
 
 
 @dataclass(frozen=True)
@@ -627,7 +639,7 @@ class StationStudy:
 
 
 def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max_expensive=20, plates=None,
-                    validate_top=4, damped=None):
+                    validate_top=4, damped=None, options=None, reference=None, validate=True):
     """Search the station combinations of a model's options on the calibration evidence, then apply the
     adoption rule on the held-out evidence.
 
@@ -650,6 +662,12 @@ def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max
         Search only these plates (default all, in file order).
     damped : (freq, zeta, phi), optional
         The damped modal data of HAC/PAS's layout (computed when not given).
+    options : StationOptions, optional
+        The placements searched (default: the model file's, :func:`station_options`).
+    reference : dict, optional
+        Evidence of a candidate taken as "the report" (:func:`calibration_terms`; a test with a known answer).
+    validate : bool
+        Evaluate the held-out evidence and apply the adoption rule (False: calibration only, ``adopted`` False).
     """
     from cemsim.parallel import evaluate_cases
     from cemsim.plant import damped_modal_data
@@ -661,12 +679,12 @@ def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max
 
         modes = solve_modes(build_structure(cross_check=False))
     definition = modes.structure.definition
-    options = station_options(definition)
+    options = station_options(definition) if options is None else options
     plates = list(options.plates) if plates is None else list(plates)
     unknown = [p for p in plates if p not in options.plates]
     if unknown:
         raise CemsimError(f"no station options on plate {unknown[0]!r} (plates: {', '.join(options.plates)})")
-    if damped is None:
+    if damped is None and validate:
         damped = damped_modal_data(modes.structure, "phase2_60")
     start = current_stations(definition, options)
     # the modes and damped data go to every worker once, for the whole search: scattering the same objects again
@@ -682,13 +700,14 @@ def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max
         todo = [c for c in cases if _key(c) not in seen or not _has(seen[_key(c)], stage)]
         if todo:
             results, backend = evaluate_cases(_evaluate_case, [(c, _known(seen.get(_key(c)))) for c in todo],
-                                              extra=(*shared, stage), client=client, progress=progress, desc=desc,
-                                              unit="candidate")
+                                              extra=(*shared, stage, reference), client=client, progress=progress,
+                                              desc=desc, unit="candidate")
             for c, r in zip(todo, results):
                 seen[_key(c)] = r
         return [seen[_key(c)] for c in cases]
 
-    today = run([start], "validation", "today's stations")[0]
+    final = "validation" if validate else "calibration"
+    today = run([start], final, "today's stations")[0]
     current, steps = dict(start), []
     for sweep in range(1, max_sweeps + 1):
         changed = False
@@ -734,10 +753,11 @@ def search_stations(modes=None, *, client=None, progress=True, max_sweeps=3, max
     ranked = sorted([r for r in seen.values() if "a14" in r], key=lambda r: r["cost"])
     winner = current
     top = [winner] + [_stations_of(r, options) for r in ranked if _key(_stations_of(r, options)) != _key(winner)]
-    run(top[:1 + validate_top], "validation", "held-out")
+    run(top[:1 + validate_top] if validate else top[:1], final, "held-out")
     best = seen[_key(winner)]
     ranked = sorted([r for r in seen.values() if "a14" in r], key=lambda r: r["cost"])
-    adopt, rule = adoption(today["validation"]["metric"], best["validation"]["metric"])
+    adopt, rule = (adoption(today["validation"]["metric"], best["validation"]["metric"]) if validate
+                   else (False, {}))
     timing = {"wall": time.perf_counter() - t_wall, "cpu_main_process": time.process_time() - t_cpu,
               "cpu_evaluations": float(sum(r.get("seconds", 0.0) for r in seen.values()))}
     return StationStudy(definition.name, today, best, ranked, bool(adopt), rule, steps, counts, timing, backend,
