@@ -618,6 +618,89 @@ def _sensitivity_section(definition, out):
     return lines, result.as_dict()
 
 
+def _stations_section(modes):
+    """The station study (issue 15): the calibration and validation sets, and the shipped stations beside the
+    alternatives the study recorded (``[[extras.station_alternatives]]``), each evaluated here."""
+    from cemsim.plant import damped_modal_data
+    from cemsim.stations import (
+        CALIBRATION_GROUPS,
+        HELD_OUT,
+        adoption,
+        calibration_terms,
+        current_stations,
+        evaluate_candidate,
+        parse_stations,
+        station_options,
+        stations_label,
+    )
+
+    definition = modes.structure.definition
+    lines = ["", "## 13. Sensor/actuator stations identified from the closed-loop evidence (beyond the report)", ""]
+    try:
+        options = station_options(definition)
+    except CemsimError as exc:
+        return lines + [f"(no station study: {exc})"], None
+    shipped = current_stations(definition, options)
+    rows = [("shipped", shipped, "the model file's stations")]
+    for alt in definition.extras.get("station_alternatives", []):
+        rows.append((alt["name"], {**shipped, **parse_stations(alt["stations"], options, alt["name"])}, alt["source"]))
+    damped = damped_modal_data(modes.structure, "phase2_60")
+    evs = [evaluate_candidate(modes, st, "validation", damped=damped) for _, st, _ in rows]
+    lines += [f"Each collocated pair's placement among what the report's text allows (`[[extras.station_options]]`, "
+              f"{options.count():,} combinations; models/README.md 'Station options'), identified by `cemsim stations "
+              "--evaluate` on a calibration set decided before the search and judged on a held-out set never fitted. "
+              "Every row below is evaluated here: the stations changed on the shipped model's modes (stations carry "
+              "no mass, so Table 2.1 is section 1's for every row), each controller with its printed weights "
+              "re-synthesized on them.", "",
+              "Calibration set (fitted): Table 3.4 (LVF 1.1 and 1.2 gains on their SANDY design models: ln of each "
+              "command variance over 0.5 V^2, every loop with a positive gain read as active; stable), Table 3.1 "
+              "(five open-loop ratios to OSS #1 x), Table 3.2 (A1.4: six RMS LOS, eight commands) and A1.4's "
+              "sigma_min and roll-off beside the report's. J = sum over the six groups of the mean squared ln "
+              "ratio.", "",
+              "Validation set (held out): Tables 3.3 (V1.1), 3.5 (HAC/LAC 1.1), 3.6 (HAC/LAC 1.2) and 4.18 "
+              "(HAC/PAS), these controllers' margins and roll-off, Table 3.7 (closed-loop damping of modes 7-9) and "
+              "Table 4.17 (damped open loop). Held-out metric: the median |ln(ours / report's predicted)| over the "
+              "four controllers of the y LOS (12 values), x LOS (12) and thruster commands (32), as factors.", "",
+              "| stations | J | " + " | ".join(g.replace("_", " ") for g in CALIBRATION_GROUPS)
+              + " | held-out y LOS | x LOS | commands | stable | sigma_min >= 0.5 | roll-off >= 10 dB |",
+              "|---|---|" + "---|" * len(CALIBRATION_GROUPS) + "---|---|---|---|---|---|"]
+    for (name, _st, _src), ev in zip(rows, evs):
+        terms = calibration_terms(ev)
+        groups = " | ".join("unstable" if terms.get(g) is None else f"{np.mean(np.square(terms[g])):.3f}"
+                            for g in CALIBRATION_GROUPS)
+        m, v = ev["validation"]["metric"], ev["validation"]
+        margins = sum(v[c]["margins"]["meets_margins"] for c in HELD_OUT)
+        rolloff = sum(v[c]["margins"]["meets_rolloff"] for c in HELD_OUT)
+        lines.append(f"| {name} | {ev['cost']:.3f} | {groups} | {m['median_ratio_y_los']:.3f} | "
+                     f"{m['median_ratio_x_los']:.3f} | {m['median_ratio_commands']:.3f} | "
+                     f"{'all' if m['all_stable'] else 'not all'} | {margins} of 4 | {rolloff} of 4 |")
+    lines += ["", "| stations | placements (pair axis@point) | Table 3.7 modes 7 / 8 / 9, % (A1.4; HAC/LAC 1.2; "
+              "HAC/PAS) | Table 4.17 ours / report's | source |", "|---|---|---|---|---|"]
+    report_37 = "report 14.8 / 5.0 / 7.6; 12.3 / 5.6 / 5.8; 17.8 / 26.7 / 13.7"
+    for (name, st, src), ev in zip(rows, evs):
+        d = ev["validation"]["table_3_7_pct"]
+        damp = "; ".join(" / ".join(f"{d[c].get(k, math.nan):.1f}" for k in ("7", "8", "9"))
+                         for c in ("h2-a1.4", "haclac-1.2", "hacpas-1.6.1.2"))
+        t417 = ", ".join(f"{r:.2f}" for r in ev["validation"]["table_4_17"].values())
+        lines.append(f"| {name} | {stations_label(st)} | {damp} | {t417} | {src} |")
+    lines += ["", f"Table 3.7 {report_37}. Table 4.17 in the order oss1x, oss1y, oss2x, oss2y, oss4x, oss4y."]
+    base = evs[0]["validation"]["metric"]
+    for (name, _st, _src), ev in zip(rows[1:], evs[1:]):
+        adopt, checks = adoption(base, ev["validation"]["metric"])
+        lines.append(f"Adoption rule (models/README.md) for '{name}' in place of the shipped stations: "
+                     + ", ".join(f"{k.replace('_', ' ')} {'yes' if c else 'no'}" for k, c in checks.items())
+                     + f": {'adopt' if adopt else 'do not adopt'}.")
+    med = base["median_ratio_y_los"], base["median_ratio_commands"], base["median_ratio_x_los"]
+    lines.append(f"The issue's targets (medians, held out): y LOS within a factor 1.5 (shipped {med[0]:.2f}: "
+                 f"{'met' if med[0] <= 1.5 else 'not met'}), commands within 2 ({med[1]:.2f}: "
+                 f"{'met' if med[1] <= 2.0 else 'not met'}), x LOS no worse than before ({med[2]:.2f}).")
+    results = [{"name": name, "stations": stations_label(st), "source": src, "cost": ev["cost"],
+                "calibration_terms": calibration_terms(ev), "held_out": ev["validation"]["metric"],
+                "table_3_7_pct": ev["validation"]["table_3_7_pct"], "table_4_17": ev["validation"]["table_4_17"]}
+               for (name, st, src), ev in zip(rows, evs)]
+    return lines, results
+
+
 def reproduce(out="reproduction", progress=True, model=None):
     """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
 
@@ -640,7 +723,7 @@ def reproduce(out="reproduction", progress=True, model=None):
     if not os.access(out, os.W_OK):
         raise CemsimError(f"reproduce: the output folder {out} is not writable")
     start = time.perf_counter()
-    steps = _Steps(13, progress)
+    steps = _Steps(14, progress)
     definition = load_model(model)
     steps.step("structure")
     structure = build_structure(definition)
@@ -686,6 +769,9 @@ def reproduce(out="reproduction", progress=True, model=None):
     steps.step("parameter sensitivity")
     sensitivity_lines, sensitivity = _sensitivity_section(definition, out)
     lines += sensitivity_lines
+    steps.step("station study")
+    stations_lines, stations = _stations_section(modes)
+    lines += stations_lines
     steps.step("pictures")
     picture = None
     try:
@@ -723,6 +809,7 @@ def reproduce(out="reproduction", progress=True, model=None):
         "table_2_1": [m.as_dict() for m in matches], "table_4_7": energy, "damping": damping, "crosscheck": check,
         "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "tuned_weights": tuned,
         "time_domain": time_domain, "whatif_groups": whatif, "parameter_sensitivity": sensitivity,
+        "station_study": stations,
         "seconds": elapsed,
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -45,8 +45,8 @@ from cemsim.errors import CemsimError, ModelFileError
 
 __all__ = ["AXES", "CALIBRATION_GROUPS", "HELD_OUT", "Placement", "StationOptions", "StationStudy",
            "a14_evidence", "adoption", "calibration_cost", "candidate_modes", "current_stations", "evaluate_candidate",
-           "heldout_metric", "lvf_evidence", "openloop_evidence", "search_stations", "station_options",
-           "stations_label", "validation_evidence", "with_stations"]
+           "heldout_metric", "lvf_evidence", "openloop_evidence", "parse_stations", "search_stations",
+           "station_options", "stations_label", "validation_evidence", "with_stations"]
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 #: SANDY's limit on every LVF thruster command variance (report §3.4.4), V^2.
@@ -223,6 +223,24 @@ def _axis_of(direction):
 def stations_label(stations):
     """A short name: ``1 z@main.0.0, 2 y@main.0.0, ...``."""
     return ", ".join(f"{p} {stations[p].label}" for p in sorted(stations))
+
+
+def parse_stations(text, options, what="stations"):
+    """Placements from a :func:`stations_label` text (``"1 z@main.0.0, 2 y@centre, ..."``); a pair left out keeps
+    the model's. Raises CemsimError naming ``what`` on a pair or placement the options do not allow."""
+    out = {}
+    for item in (t.strip() for t in str(text).split(",") if t.strip()):
+        pair, _, label = item.partition(" ")
+        if not pair.isdigit() or int(pair) not in options.pairs:
+            raise CemsimError(f"{what}: {item!r} names no pair with station options "
+                              f"({', '.join(map(str, options.pairs))})")
+        pair = int(pair)
+        match = [c for c in options.pairs[pair] if c.label == label.strip()]
+        if not match:
+            raise CemsimError(f"{what}: {label.strip()!r} is not a placement of pair {pair} (one of: "
+                              f"{', '.join(c.label for c in options.pairs[pair])})")
+        out[pair] = match[0]
+    return out
 
 
 def _key(stations):

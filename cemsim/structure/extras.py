@@ -1,7 +1,8 @@
 """Checks of a model file's ``[extras]`` tables that later stages read: the report's reference modes
 (``reference_modes``, ``calibration_targets``), strain-energy targets (``energy_targets``) and open-loop LOS ratio
 targets (``los_ratio_targets``), the station options of :mod:`cemsim.stations` (``station_options``,
-``station_distinct_axes``). Other ``[extras]`` keys stay free-form.
+``station_distinct_axes``) and the station study's record (``station_alternatives``). Other ``[extras]`` keys stay
+free-form.
 
 The entries are read with the loader's strict table reader (unknown and missing keys), and a bad one is a
 :class:`ModelFileError` naming ``extras.<table>[i].<key>``. Their numbers must be plain finite numbers: the later
@@ -108,3 +109,9 @@ def check_extras(ctx, extras, groups, payloads=None):
             rule.fail("value", "must be true or false")
         _text(rule, "source", required=True)
         rule.done()
+    for r in top.subs("station_alternatives"):
+        _text(r, "name", required=True)
+        _text(r, "stations", required=True)
+        _text(r, "source", required=True)
+        r.done()
+
