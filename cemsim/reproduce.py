@@ -624,6 +624,7 @@ def _stations_section(modes):
     from cemsim.plant import damped_modal_data
     from cemsim.stations import (
         CALIBRATION_GROUPS,
+        GROUP_LABELS,
         HELD_OUT,
         adoption,
         calibration_terms,
@@ -661,7 +662,7 @@ def _stations_section(modes):
               "(HAC/PAS), these controllers' margins and roll-off, Table 3.7 (closed-loop damping of modes 7-9) and "
               "Table 4.17 (damped open loop). Held-out metric: the median |ln(ours / report's predicted)| over the "
               "four controllers of the y LOS (12 values), x LOS (12) and thruster commands (32), as factors.", "",
-              "| stations | J | " + " | ".join(g.replace("_", " ") for g in CALIBRATION_GROUPS)
+              "| stations | J | " + " | ".join(GROUP_LABELS[g] for g in CALIBRATION_GROUPS)
               + " | held-out y LOS | x LOS | commands | stable | sigma_min >= 0.5 | roll-off >= 10 dB |",
               "|---|---|" + "---|" * len(CALIBRATION_GROUPS) + "---|---|---|---|---|---|"]
     for (name, _st, _src), ev in zip(rows, evs):

@@ -62,6 +62,8 @@ TABLE_3_7 = {"h2-a1.4": (14.8, 5.0, 7.6), "haclac-1.2": (12.3, 5.6, 5.8), "hacpa
 CALIBRATION_GROUPS = ("table_3_4_lvf_1_1", "table_3_4_lvf_1_2", "table_3_1_ratios", "table_3_2_los",
                       "table_3_2_commands", "a14_margins_rolloff")
 CHEAP_GROUPS = CALIBRATION_GROUPS[:3]
+GROUP_LABELS = dict(zip(CALIBRATION_GROUPS, ("T3.4 LVF 1.1", "T3.4 LVF 1.2", "T3.1 ratios", "T3.2 LOS",
+                                             "T3.2 commands", "A1.4 margins, roll-off")))
 #: Adoption rule (models/README.md): the x LOS median |ln ratio| may grow by at most this much.
 X_LOS_ALLOWANCE = math.log(1.05)
 _TOL = 1e-6  # m: rigid-plate point equivalence
