@@ -212,3 +212,16 @@ def test_cli_lists_the_options(capsys):
 def test_cli_bad_options_exit_2(argv, message, capsys):
     code, out, err = run_cli(argv, capsys)
     assert code == 2 and message in err and "Traceback" not in err
+
+
+def test_a_centre_station_shares_its_force_in_the_full_model_matrices(cem_modes, options):
+    from cemsim.crosscheck import station_matrices
+
+    today = current_stations(cem_modes.structure.definition, options)
+    structure = candidate_modes(cem_modes, {**today, 2: _placement(options, 2, "y@centre")}).structure
+    B, C, names, inputs, _ = station_matrices(structure)
+    j = inputs.index("thruster_2")
+    attach = next(p for p in structure.definition.payloads if p.name == "forward_plate").attach
+    rows = np.concatenate([structure.node_dofs(n) for n in attach])
+    assert np.count_nonzero(B[:, j]) == 8 and B[rows, j].sum() == pytest.approx(1.0, rel=1e-12)
+    assert np.allclose(B[rows, j][1::3], 1 / 8) and C[names.index("accel_2")] @ B[:, j] == pytest.approx(1 / 8)
