@@ -663,8 +663,9 @@ def _stations_section(modes):
               "Table 4.17 (damped open loop). Held-out metric: the median |ln(ours / report's predicted)| over the "
               "four controllers of the y LOS (12 values), x LOS (12) and thruster commands (32), as factors.", "",
               "| stations | J | " + " | ".join(GROUP_LABELS[g] for g in CALIBRATION_GROUPS)
-              + " | held-out y LOS | x LOS | commands | stable | sigma_min >= 0.5 | roll-off >= 10 dB |",
-              "|---|---|" + "---|" * len(CALIBRATION_GROUPS) + "---|---|---|---|---|---|"]
+              + " | A1.4 largest command / report's | A1.4 y red. % | held-out y LOS | x LOS | commands | stable | "
+              "sigma_min >= 0.5 | roll-off >= 10 dB |",
+              "|---|---|" + "---|" * len(CALIBRATION_GROUPS) + "---|---|---|---|---|---|---|---|"]
     for (name, _st, _src), ev in zip(rows, evs):
         terms = calibration_terms(ev)
         groups = " | ".join("unstable" if terms.get(g) is None else f"{np.mean(np.square(terms[g])):.3f}"
@@ -672,7 +673,9 @@ def _stations_section(modes):
         m, v = ev["validation"]["metric"], ev["validation"]
         margins = sum(v[c]["margins"]["meets_margins"] for c in HELD_OUT)
         rolloff = sum(v[c]["margins"]["meets_rolloff"] for c in HELD_OUT)
-        lines.append(f"| {name} | {ev['cost']:.3f} | {groups} | {m['median_ratio_y_los']:.3f} | "
+        a14 = ev["a14"]
+        lines.append(f"| {name} | {ev['cost']:.3f} | {groups} | {max(a14['ratio_volts']):.1f} | "
+                     f"{100 * a14['reduction']['average_y']:.1f} | {m['median_ratio_y_los']:.3f} | "
                      f"{m['median_ratio_x_los']:.3f} | {m['median_ratio_commands']:.3f} | "
                      f"{'all' if m['all_stable'] else 'not all'} | {margins} of 4 | {rolloff} of 4 |")
     lines += ["", "| stations | placements (pair axis@point) | Table 3.7 modes 7 / 8 / 9, % (A1.4; HAC/LAC 1.2; "
@@ -684,7 +687,9 @@ def _stations_section(modes):
                          for c in ("h2-a1.4", "haclac-1.2", "hacpas-1.6.1.2"))
         t417 = ", ".join(f"{r:.2f}" for r in ev["validation"]["table_4_17"].values())
         lines.append(f"| {name} | {stations_label(st)} | {damp} | {t417} | {src} |")
-    lines += ["", f"Table 3.7 {report_37}. Table 4.17 in the order oss1x, oss1y, oss2x, oss2y, oss4x, oss4y."]
+    lines += ["", f"Table 3.7 {report_37}. Table 4.17 in the order oss1x, oss1y, oss2x, oss2y, oss4x, oss4y. The "
+              "groups of J are the mean squared ln ratios (their sum is J); A1.4 y red.: its average y RMS LOS "
+              "reduction from the open loop (issue 6 accepts 60 % for the report's 72-75 %)."]
     base = evs[0]["validation"]["metric"]
     for (name, _st, _src), ev in zip(rows[1:], evs[1:]):
         adopt, checks = adoption(base, ev["validation"]["metric"])
