@@ -96,3 +96,15 @@ def test_plot_bad_arguments_exit_2(argv, message, tmp_path, capsys):
 def test_plot_bad_image_type_exit_2(tmp_path, capsys):
     assert main(["plot", "sigma", "--out", str(tmp_path / "x.foo")]) == 2
     assert "cannot write an image of type 'foo'" in capsys.readouterr().err
+
+
+def test_reproduction_station_study_section(reproduction):
+    # issue 15: the shipped stations beside the recorded alternatives, each evaluated in the run
+    report = (reproduction / "report.md").read_text(encoding="utf-8")
+    assert "## 13. Sensor/actuator stations identified from the closed-loop evidence" in report
+    rows = json.loads((reproduction / "results.json").read_text(encoding="utf-8"))["station_study"]
+    assert [r["name"] for r in rows] == ["shipped", "calibration winner", "forward plate only"]
+    for r in rows:
+        assert r["held_out"]["all_stable"] and 1.0 <= r["held_out"]["median_ratio_y_los"] < 10.0
+    # the winner has the smaller calibration cost, as the search found (models/README.md, 6.321 vs 5.131)
+    assert rows[1]["cost"] < rows[0]["cost"]
