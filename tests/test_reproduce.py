@@ -101,7 +101,7 @@ def test_plot_bad_image_type_exit_2(tmp_path, capsys):
 def test_reproduction_station_study_section(reproduction):
     # issue 15: the shipped stations beside the recorded alternatives, each evaluated in the run
     report = (reproduction / "report.md").read_text(encoding="utf-8")
-    assert "## 13. Sensor/actuator stations identified from the closed-loop evidence" in report
+    assert "## 14. Sensor/actuator stations identified from the closed-loop evidence" in report
     rows = json.loads((reproduction / "results.json").read_text(encoding="utf-8"))["station_study"]
     assert [r["name"] for r in rows] == ["shipped", "calibration winner", "forward plate only"]
     for r in rows:
