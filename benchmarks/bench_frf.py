@@ -39,7 +39,7 @@ def run(repeats=3):
     f = np.logspace(-2, np.log10(100.0), 2000)
     plant.frequency_response(f[:10])  # warm-up (imports, BLAS threads)
     t_modal, modal = best_of(lambda: plant.frequency_response(f), max(repeats, 5))
-    sys_ss = plant.to_statespace()
+    sys_ss = plant.to_statespace(units="si")  # the modal FRF is in SI
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t_pc, pc = best_of(lambda: control.frequency_response(sys_ss, 2 * np.pi * f).frdata, 1)

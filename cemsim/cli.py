@@ -165,6 +165,12 @@ def _build_parser():
     p.add_argument("--ids", action="store_true",
                    help="apply the identified frequencies/damping (Table 2.1, or Table 2.3 with --damped)")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--save", default=None, metavar="FILE.npz|FILE.mat",
+                   help="write the continuous and 350 Hz ZOH matrices (A B C D, Ad Bd Cd Dd, Ts), signal names and "
+                        "units (.npz numpy, .mat MATLAB)")
+    p.add_argument("--units", choices=["report", "si"], default="report",
+                   help="output units of --save: report (default; in/s^2, in/s, arc-sec: a cemsim controller's "
+                        "inputs, connectable by name) or si (m/s^2, m/s, rad; names suffixed _si)")
 
     p = sub.add_parser("openloop", help="predicted open-loop RMS LOS for random thruster disturbances (Table 3.1)")
     _add_model(p)
@@ -543,12 +549,25 @@ def _plant(args):
     from cemsim.plant import damped_plant, plant_from_modes
     from cemsim.structure import build_structure
 
+    if args.save:
+        from cemsim.plant.saved import PLANT_FORMATS
+
+        if Path(args.save).suffix not in PLANT_FORMATS:
+            raise CemsimError(f"--save writes the plant as .npz or .mat, not {args.save}")
+        check_writable(args.save)
+    elif args.units != "report":
+        raise CemsimError("--units sets the units of the matrices --save writes: give --save FILE")
     structure = build_structure(args.model)
     if args.damped is not None:
         plant = damped_plant(structure, args.damped, identified=args.ids)
     else:
         plant = plant_from_modes(solve_modes(structure), identified=args.ids)
     summary = plant.summary()
+    if args.save:
+        from cemsim.plant.saved import save_plant
+
+        save_plant(plant, args.save, units=args.units)
+        summary["saved"] = {"path": str(args.save), "units": plant.signal_units(args.units)}
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -557,7 +576,8 @@ def _plant(args):
           f"({min(summary['freq_hz']):.3f}-{max(summary['freq_hz']):.2f} Hz), sample rate "
           f"{summary['sample_rate_hz']:g} Hz")
     print(f"  inputs:  {', '.join(summary['inputs'])} (V)")
-    print(f"  outputs: {', '.join(summary['outputs'])} (SI: m/s^2, rad)")
+    print(f"  outputs: {', '.join(summary['outputs'])} (SI inside; to_statespace() and --save export in/s^2, "
+          "in/s, arc-sec by default)")
     print(f"  thruster dynamics eq. 2.8, Bessel 100 Hz filter, 1-sample Pade delay: "
           f"{'yes' if summary['dynamics'] else 'no'}")
     if summary["overrides"]:
@@ -567,6 +587,10 @@ def _plant(args):
             rep = "-" if o["report_mode"] is None else o["report_mode"]
             print(f"  {o['mode']:>4} {rep:>6} {o['freq_hz_from']:8.4f} {o['freq_hz']:8.4f} "
                   f"{o['damping_pct_from']:11.3f} {o['damping_pct']:7.3f}  {o['description']}")
+    if args.save:
+        print(f"wrote {args.save}: A B C D (continuous), Ad Bd Cd Dd (ZOH, Ts = {plant.sample_period:.6g} s), "
+              f"signal names and units ({args.units}: outputs in "
+              f"{', '.join(sorted(set(plant.signal_units(args.units)[o] for o in plant.outputs)))})")
     return 0
 
 

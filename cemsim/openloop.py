@@ -37,7 +37,7 @@ def _los_rms(plant, intensity, filter_order):
     from cemsim.analysis import band_limited_noise_filter, covariance_rms
 
     inputs = [f"thruster_{i}" for i in range(1, 9)]
-    sys = plant.to_statespace("s", inputs=inputs, outputs=list(LOS_OUTPUTS))
+    sys = plant.to_statespace("s", inputs=inputs, outputs=list(LOS_OUTPUTS), units="si")
     noise = band_limited_noise_filter(1.0, 10.0, order=filter_order)
     result = covariance_rms(sys, intensity, shaping_filter=noise)
     return {k: float(result.rms[i]) / ARCSEC for i, k in enumerate(KEYS)}

@@ -62,7 +62,7 @@ def test_modal_frf_equals_python_control_on_the_statespace(small_plant):
     f = np.logspace(-2, np.log10(170.0), 60)
     for plant in (small_plant, small_plant.with_options(delay=False), small_plant.with_options(dynamics=False)):
         modal = plant.frequency_response(f).response
-        ss = control.frequency_response(plant.to_statespace(), 2 * np.pi * f).frdata
+        ss = control.frequency_response(plant.to_statespace(units="si"), 2 * np.pi * f).frdata
         peak = np.abs(modal).max(axis=2, keepdims=True)
         # relative to each channel's peak (near a channel's zeros the state-space route loses digits).
         # python-control (slycot tb05ad) is the looser route: measured 3e-15 without the sensor/actuator
@@ -189,7 +189,7 @@ def test_statespace_domains_and_names(small_plant):
     f = 0.5
     nu = 2 * 350 * np.tan(np.pi * f / 350)
     g_w = control.evalfr(w, 1j * nu)
-    g_s = small_plant.frequency_response([f], ["thruster_3"], ["accel_3"]).response[0, 0, 0]
+    g_s = small_plant.frequency_response([f], ["thruster_3"], ["accel_3"]).in_report_units().response[0, 0, 0]  # in/s^2
     assert abs(g_w / (g_s * np.exp(-1j * np.pi * f / 350)) - 1) < 1e-3
     reduced = small_plant.with_options(dynamics=False).to_statespace(outputs=["accel_3"], reduce=4)
     assert reduced.nstates == 4

@@ -36,7 +36,8 @@ from cemsim.plant.blocks import (
 )
 from cemsim.units import factor
 
-__all__ = ["ModalPlant", "PlantResponse", "SignalError", "report_unit", "report_scale"]
+__all__ = ["SIGNAL_UNITS", "SI_SUFFIX", "ModalPlant", "PlantResponse", "SignalError", "report_unit", "report_scale",
+           "signal_unit"]
 
 #: Gimbal payload carrying each OSS of eq. 2.7.
 OSS_GIMBALS = (("oss1", "gimbal_1"), ("oss2", "gimbal_2"), ("oss4", "gimbal_3"))
@@ -65,6 +66,28 @@ def report_unit(name):
 def report_scale(names):
     """Factors that turn SI values of the named signals into report units (divide-by-SI-factor), array."""
     return np.array([1.0 / factor(report_unit(n)) if report_unit(n) not in ("V", "1") else 1.0 for n in names])
+
+
+#: Units of the plant's signals by name prefix: (SI unit, report unit). The report units are the controllers'
+#: (a :class:`~cemsim.control.Controller` reads ``accel_*`` in in/s^2 and ``vel_*`` in in/s and commands the
+#: thrusters in V) and the tables'; :meth:`ModalPlant.to_statespace` exports in them by default.
+SIGNAL_UNITS = {"accel_": ("m/s^2", "in/s^2"), "vel_": ("m/s", "in/s"), "oss": ("rad", "arcsec"),
+                "thruster_": ("V", "V"), "xi_": ("m*kg^0.5", "m*kg^0.5")}
+
+#: Suffix of the SI-valued signals that :meth:`ModalPlant.to_statespace` names with ``units="si"`` (those whose SI
+#: unit differs from the report unit): ``accel_1_si``. A by-name connection of an SI export to a controller
+#: (whose inputs are ``accel_1``.. in in/s^2) then finds no matching signal instead of a wrong loop.
+SI_SUFFIX = "_si"
+
+
+def signal_unit(name, units="report"):
+    """Unit of a plant signal (``accel_3``, ``oss1_x``, ``thruster_2``, ``xi_7``) in ``units`` ("report" or "si")."""
+    if units not in ("report", "si"):
+        raise ValueError(f"units must be 'report' or 'si', not {units!r}")
+    for prefix, (si, report) in SIGNAL_UNITS.items():
+        if name.startswith(prefix):
+            return report if units == "report" else si
+    raise SignalError(f"signal {name!r} has no unit: not a thruster, accelerometer, velocity, LOS or modal signal")
 
 
 @dataclass(frozen=True)
@@ -350,7 +373,7 @@ class ModalPlant:
         states = states + [f"sensor_{out_names[row]}_{s}" for row in measured for s in range(ns)]
         return A, B, C, D, states
 
-    def to_statespace(self, domain="s", inputs=None, outputs=None, reduce=None):
+    def to_statespace(self, domain="s", inputs=None, outputs=None, reduce=None, units="report"):
         """The whole plant as a python-control ``StateSpace`` with named signals.
 
         Parameters
@@ -359,16 +382,37 @@ class ModalPlant:
             Continuous; discretized by an exact zero-order hold at :attr:`sample_rate_hz`; or that
             discrete model mapped to the w-plane (bilinear, §2.2.6), a continuous-time system in w.
         inputs, outputs : sequence of str, optional
-            Signals to keep (default all).
+            Signals to keep (default all), by the plant's names (``accel_3``, ``oss1_x``).
         reduce : int, optional
             Balanced truncation to this many states (``cem`` ``'reduce'``; slycot ``balred``, continuous
             domains only).
+        units : {"report", "si"}
+            ``"report"`` (default): outputs in the units of the report and of cemsim's controllers
+            (accelerations in/s^2, velocities in/s, LOS arc-sec; inputs V), under the plant's names, so that
+            ``control.interconnect([plant, -controller], ...)`` or ``control.feedback`` by name closes the loop
+            the evaluation closes. ``"si"``: outputs in SI (m/s^2, m/s, rad) under names with the suffix
+            :data:`SI_SUFFIX` (``accel_3_si``): connecting them by name to a controller fails instead of
+            closing a loop 39 times too weak (1 in/s^2 = 0.0254 m/s^2). Units per signal: :meth:`signal_units`.
+
+        Examples
+        --------
+        >>> import control  # doctest: +SKIP
+        >>> loop = control.interconnect([plant.to_statespace(), -controller.statespace],  # doctest: +SKIP
+        ...                             inplist=list(plant.inputs), outlist=["oss1_x"])
         """
         import control
 
+        if units not in ("report", "si"):
+            raise ValueError(f"units must be 'report' or 'si', not {units!r}")
         in_names = self.inputs if inputs is None else tuple(_names(inputs))
         out_names = self.outputs if outputs is None else tuple(_names(outputs))
         A, B, C, D, states = self.matrices(in_names, out_names)
+        if units == "report":
+            scale = report_scale(out_names)
+            C, D = C * scale[:, None], D * scale[:, None]
+            labels = list(out_names)
+        else:
+            labels = [n + SI_SUFFIX if signal_unit(n, "si") != signal_unit(n, "report") else n for n in out_names]
         dt = 0
         if domain in ("z", "w"):
             A, B, C, D = zoh_discretize(A, B, C, D, self.sample_period)
@@ -378,15 +422,19 @@ class ModalPlant:
                 dt = 0
         elif domain != "s":
             raise ValueError(f"domain must be 's', 'z' or 'w', not {domain!r}")
-        sys = control.ss(A, B, C, D, dt, inputs=list(in_names), outputs=list(out_names), states=states,
+        sys = control.ss(A, B, C, D, dt, inputs=list(in_names), outputs=labels, states=states,
                          name=f"cem_{domain}")
         if reduce is not None:
             if domain == "z":
                 raise ValueError("reduce applies to the continuous ('s' or 'w') plant")
             sys = control.balred(sys, int(reduce))
-            sys = control.ss(sys.A, sys.B, sys.C, sys.D, 0, inputs=list(in_names), outputs=list(out_names),
+            sys = control.ss(sys.A, sys.B, sys.C, sys.D, 0, inputs=list(in_names), outputs=labels,
                              name=f"cem_{domain}_reduced")
         return sys
+
+    def signal_units(self, units="report"):
+        """Unit of every input and output signal (name -> unit) in ``units`` ("report" or "si")."""
+        return {n: signal_unit(n, units) for n in self.inputs + tuple(self.outputs)}
 
 
 def _names(names):
