@@ -221,6 +221,9 @@ def _build_parser():
     p.add_argument("--delay", choices=["sample", "pade"], default="sample",
                    help="computational delay: an exact one-sample delay (default) or the analysis' Pade filter")
     p.add_argument("--plot", default=None, metavar="FILE", help="dwell: write the LOS histories to this image")
+    p.add_argument("--uff", default=None, metavar="FILE.uff",
+                   help="write the test's records to a universal file (SI, dataset 58 with units): random, dwell and "
+                        "decay: time histories; frf: the H1 FRFs thrusters -> accelerometers")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("whatif", help="damper what-if studies: added damping and open-loop LOS per case "
@@ -279,6 +282,21 @@ def _build_parser():
                    help="rate of the deformed-truss channel /cem/truss (Hz; default 30, 0 leaves it out)")
     p.add_argument("--magnification", type=_positive_float, default=None, metavar="X",
                    help="factor on the truss displacements drawn (default: peak 5 %% of the model length)")
+
+    p = sub.add_parser("export", help="write a model for other tools: NASTRAN bulk data (.bdf) or a universal file "
+                                      "(.uff: nodes, trace lines, mode shapes)")
+    p.add_argument("what", choices=["bdf", "uff"],
+                   help="bdf: GRID, CROD/PROD/MAT1, CONM2, RBE2 + CELAS2, GRAV/LOAD, with $cemsim comments for what "
+                        "bulk data cannot hold (read back by --model FILE.bdf); uff: datasets 164, 2411, 82, 55")
+    _add_model(p)
+    p.add_argument("--out", required=True, metavar="FILE", help="the file to write (.bdf/.dat/.nas, or .uff/.unv)")
+    p.add_argument("--rigid", choices=["springs", "rbe2"], default=None,
+                   help="bdf: payload attachments as cemsim's penalty springs (RBE2 to attachment points + CELAS2, "
+                        "default: the same model) or RBE2 on the truss nodes (rigid; the attachment flexibility is "
+                        "lost)")
+    p.add_argument("--modes", default=None, metavar="N,N,...", help="uff: mode numbers (default: all below --fmax)")
+    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
+                   help="uff: modes solved up to this frequency (Hz; default 30)")
 
     p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values")
     p.add_argument("what", choices=["model", "frf", "sigma"],
@@ -757,14 +775,22 @@ def _simulate(args):
         check_image_path(args.plot)
     if args.gain != 1.0 and args.test in ("dwell", "cpot"):
         raise CemsimError(f"--gain does not apply to --test {args.test} (dwell closes the loop at gain 1; cpot scans)")
+    if args.uff:
+        from cemsim.exchange.uff import check_uff_path
+
+        if args.test == "cpot":
+            raise CemsimError("--uff writes the records of --test random, dwell, decay or frf; cpot keeps none")
+        check_uff_path(args.uff)
     structure, modes, controller, plant, intensity = _loop_setup(args)
     first3 = sorted(report_mode_frequencies(plant, (7, 8, 9)))
     ref = REPORT.get(controller.name.replace("_", "-").split(" ")[0], {})
     dur = args.duration
     if args.test == "random":
         r = random_test(plant, controller, intensity, duration_s=dur or 120.0, gain=args.gain, delay=args.delay,
-                        seed=args.seed)
+                        seed=args.seed, keep_history=bool(args.uff))
         out = r.as_dict()
+        if args.uff:
+            out["uff"] = str(_simulate_uff(args, structure, r))
         out["report"] = {"measured_closed_loop": ref.get("measured_closed_loop"),
                          "measured_volts": ref.get("measured_volts")}
         if args.json:
@@ -782,10 +808,15 @@ def _simulate(args):
         mv = ref.get("measured_volts") or [float("nan")] * 8
         for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):
             print(f"{'u' + str(j + 1) + ' (V)':<10} {v:10.4f} {p:11.4f} {v / p:8.3f} {mv[j]:13.4f}")
+        if args.uff:
+            print(f"wrote {out['uff']}: time histories (UFF 58, SI) of the LOS, commands, disturbances and "
+                  "accelerometers")
         return 0
     if args.test == "dwell":
         r = dwell_test(plant, controller, first3, duration_s=dur or 20.0, delay=args.delay)
         out = r.as_dict()
+        if args.uff:
+            out["uff"] = str(_simulate_uff(args, structure, r))
         if args.plot:
             from cemsim.viz.plots import plot_dwell
 
@@ -801,6 +832,8 @@ def _simulate(args):
             print(f"{k:<8} {r.rms_open_arcsec[k]:20.2f} {a:14.2f} {b:12.2f} {a / b:7.3f}")
         if args.plot:
             print(f"wrote {out['plot']}")
+        if args.uff:
+            print(f"wrote {out['uff']}: time histories (UFF 58, SI) of the LOS and commands")
         return 0
     if args.test in ("decay", "frf"):
         if args.test == "decay":
@@ -813,6 +846,8 @@ def _simulate(args):
             title = (f"Closed-loop FRF test of {controller.name}: {r.duration_s:g} s random record, H1 FRF "
                      f"thrusters -> accelerometers, ERA (order {r.order}) on 0-12.5 Hz")
         out = r.as_dict()
+        if args.uff:
+            out["uff"] = str(_simulate_uff(args, structure, r))
         table = ref.get("closed_loop_damping_pct") or {}
         for row in out["modes"]:
             row["report_table_3_7_pct"] = table.get(str(row["report_mode"]))
@@ -825,6 +860,9 @@ def _simulate(args):
             rep = row["report_table_3_7_pct"]
             print(f"{row['report_mode']:>4} {row['model_hz']:9.3f} {row['model_zeta_pct']:8.2f} {row['era_hz']:8.3f} "
                   f"{row['era_zeta_pct']:7.2f} {'-' if rep is None else f'{rep:.1f}':>9}")
+        if args.uff:
+            print(f"wrote {out['uff']}: " + ("the free decays (UFF 58 time histories, SI)" if args.test == "decay"
+                                            else "the H1 FRFs thrusters -> accelerometers (UFF 58, (m/s^2)/V)"))
         return 0
     r = cpot_test(plant, controller, intensity, duration_s=dur or 40.0, delay=args.delay, seed=args.seed)
     out = r.as_dict()
@@ -1019,11 +1057,83 @@ def _record(args):
     return 0
 
 
+def _export(args):
+    out = Path(args.out)
+    if args.what == "bdf":
+        from cemsim.structure.nastran import BDF_SUFFIXES, write_bdf
+
+        if args.modes is not None or args.fmax is not None:
+            raise CemsimError("--modes/--fmax are for 'export uff'")
+        if out.suffix.lower() not in BDF_SUFFIXES:
+            raise CemsimError(f"--out: a NASTRAN deck is written as {', '.join(BDF_SUFFIXES)}, not {args.out}")
+        check_writable(out)
+        from cemsim.structure import load_model
+
+        info = write_bdf(load_model(args.model), out, rigid=args.rigid or "springs")
+        cards = ", ".join(f"{k} {v}" for k, v in info["cards"].items())
+        print(f"wrote {out}: {cards}; payloads: "
+              + ("RBE2 to attachment points + CELAS2 penalty springs (cemsim's model)" if info["rigid"] == "springs"
+                 else "RBE2 on the truss nodes (rigid attachments)"))
+        return 0
+    from cemsim.exchange.uff import check_uff_path, write_model_uff
+
+    if args.rigid is not None:
+        raise CemsimError("--rigid is for 'export bdf'")
+    check_uff_path(out)
+    numbers = None if args.modes is None else _mode_list(args.modes)
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure
+
+    structure = build_structure(args.model, cross_check=False)
+    modes = solve_modes(structure, fmax=args.fmax or 30.0)
+    if numbers is not None and max(numbers) > len(modes.freq_hz):
+        raise CemsimError(f"--modes: mode {max(numbers)} does not exist below {args.fmax or 30.0:g} Hz (the modes are "
+                          f"1..{len(modes.freq_hz)})")
+    write_model_uff(structure, modes, out, numbers)
+    n = len(modes.freq_hz) if numbers is None else len(numbers)
+    print(f"wrote {out}: units (164, SI), {len(structure.definition.node_names) + len(structure.definition.payloads)} "
+          f"nodes (2411), trace lines (82), {n} mode shapes (55, mass-normalized, m per sqrt(kg))")
+    return 0
+
+
+def _simulate_uff(args, structure, r):
+    """Write a time-domain test's records to ``args.uff`` (SI)."""
+    import numpy as np
+
+    from cemsim.exchange.uff import plant_channel, write_test_uff
+
+    arcsec = math.pi / 180 / 3600
+    if args.test == "random":
+        h = r.history
+        names = list(h["los_names"])
+        channels = ([plant_channel(structure, n) for n in names] + [plant_channel(structure, n) for n in h["u_names"]]
+                    + [plant_channel(structure, f"d_{j + 1}") for j in range(h["d"].shape[1])]
+                    + [plant_channel(structure, n) for n in h["meas_names"]])
+        meas_si = h["meas"] * np.array([IN if n.startswith(("accel_", "vel_")) else 1.0 for n in h["meas_names"]])
+        records = np.hstack([h["los"] * arcsec, h["u"], h["d"], meas_si])
+        return write_test_uff(args.uff, structure, t=h["t"], records=records, channels=channels,
+                              description=f"random test of {r.controller}, seed {r.seed}")
+    if args.test == "dwell":
+        los = [plant_channel(structure, n) for n in ("oss1_x", "oss1_y", "oss2_x", "oss2_y", "oss4_x", "oss4_y")]
+        u = [plant_channel(structure, f"u_{j + 1}") for j in range(r.u.shape[1])]
+        return write_test_uff(args.uff, structure, t=r.t, records=np.hstack([r.los * arcsec, r.u]), channels=los + u,
+                              description=f"dwell test of {r.controller}")
+    if args.test == "decay":
+        channels = [plant_channel(structure, n) for n in r.outputs]
+        scale = np.array([IN if n.startswith(("accel_", "vel_")) else 1.0 for n in r.outputs])  # LOS: rad
+        return write_test_uff(args.uff, structure, t=r.t, records=r.response * scale, channels=channels,
+                              description=f"free decay of {r.controller}")
+    outputs = [plant_channel(structure, f"accel_{j + 1}") for j in range(r.frf.shape[1])]
+    inputs = [plant_channel(structure, f"d_{j + 1}") for j in range(r.frf.shape[2])]
+    return write_test_uff(args.uff, structure, f_hz=r.f_hz, frf=r.frf * IN, outputs=outputs, inputs=inputs,
+                          description=f"closed-loop H1 FRF of {r.controller}, d -> accelerometers")
+
+
 _COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate, "whatif": _whatif,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
              "dampers": _dampers, "plot": _plot, "view": _view, "record": _record,
-             "sensitivity": _sensitivity}
+             "sensitivity": _sensitivity, "export": _export}
 
 
 def main(argv=None):

@@ -116,3 +116,130 @@ def test_plant_save_writes_matrices_names_and_units(tmp_path, capsys, suffix):
 def test_plant_save_refuses_other_suffixes(tmp_path, capsys):
     code, _, err = run_cli(["plant", "--save", str(tmp_path / "cem.txt")], capsys)
     assert code == 2 and "--save" in err and len(err.strip().splitlines()) == 1
+
+
+# --- NASTRAN bulk data -------------------------------------------------------------------------------------------
+def test_bdf_round_trip_gives_the_same_modes(tmp_path, cem_structure, cem_modes):
+    """cem_phase2 -> BDF (pyNastran cards) -> cemsim: the same model, the same modes."""
+    pytest.importorskip("pyNastran")
+    from cemsim.modal import mac, solve_modes
+    from cemsim.structure import build_structure, load_model
+    from cemsim.structure.nastran import write_bdf
+
+    deck = tmp_path / "cem.bdf"
+    info = write_bdf(load_model(), deck)
+    assert info["cards"]["CROD"] == len(cem_structure.definition.members)
+    assert info["cards"]["RBE2"] == len(cem_structure.definition.payloads)
+    definition = load_model(str(deck))  # --model FILE.bdf goes this way
+    original = cem_structure.definition
+    assert definition.node_names == original.node_names
+    np.testing.assert_allclose(definition.node_xyz, original.node_xyz, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(definition.node_mass, original.node_mass, rtol=1e-12)
+    assert [m.stiffness for m in definition.members] == pytest.approx([m.stiffness for m in original.members],
+                                                                         rel=1e-12)
+    assert [st.node for st in definition.accelerometers] == [st.node for st in original.accelerometers]
+    structure = build_structure(definition)
+    modes = solve_modes(structure)
+    assert len(modes.freq_hz) == len(cem_modes.freq_hz)
+    np.testing.assert_allclose(modes.freq_hz, cem_modes.freq_hz, rtol=1e-8)
+    assert np.min(np.diag(mac(modes.phi, cem_modes.phi, cem_structure.M))) > 1 - 1e-8
+
+
+def test_bdf_card_outside_the_subset_is_refused_by_name_and_number(tmp_path, capsys):
+    pytest.importorskip("pyNastran")
+    deck = tmp_path / "user.bdf"
+    deck.write_text("$cemsim units {\"length\": \"m\", \"force\": \"N\"}\n"
+                    "GRID    1               0.      0.      0.\n"
+                    "GRID    2               1.      0.      0.\n"
+                    "CBAR    17      1       1       2       0.      1.      0.\n"
+                    "PBAR    1       1       1.-4\n"
+                    "MAT1    1       7.+10           .3\n")
+    code, out, err = run_cli(["modes", "--model", str(deck)], capsys)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert "user.bdf" in err and "CBAR 17" in err and "line 4" in err
+
+
+def test_bdf_user_deck_tip_mass_on_a_rod(tmp_path):
+    """A user's deck (no $cemsim records beyond the units): a rod fixed at one end (SPC1) with a tip mass:
+    the axial mode is sqrt(k / (m + m_rod / 2)) / 2 pi, k = E A / L, within the penalty constraint's 1e-4."""
+    pytest.importorskip("pyNastran")
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure, load_model
+
+    E, A, L, m, nsm = 7.0e10, 1.0e-4, 2.0, 10.0, 0.05  # Pa, m^2, m, kg, kg/m
+    deck = tmp_path / "rod.dat"
+    deck.write_text("SOL 103\nCEND\nBEGIN BULK\n$cemsim units {\"length\": \"m\", \"force\": \"N\"}\n"
+                    "GRID,1,,0.,0.,0.,,456\nGRID,2,,2.,0.,0.,,456\n"
+                    f"CROD,5,7,1,2\nPROD,7,3,{A},,,{nsm}\nMAT1,3,{E},,0.3\nCONM2,9,2,,{m}\n"
+                    "SPC1,1,123,1\nSPC1,1,23,2\nENDDATA\n")
+    definition = load_model(str(deck))
+    assert definition.members[0].stiffness == pytest.approx(E * A / L, rel=1e-12)
+    structure = build_structure(definition)
+    modes = solve_modes(structure, fmax=1e6)
+    expected = np.sqrt(E * A / L / (m + nsm * L / 2)) / (2 * np.pi)
+    axial = modes.freq_hz[np.argmax(np.abs(modes.phi[structure.node_dofs(1)[0]]))]
+    assert axial == pytest.approx(expected, rel=1e-4)
+
+
+# --- universal files ---------------------------------------------------------------------------------------------
+def test_export_uff_is_read_back_by_pyuff(tmp_path, capsys, cem_structure, cem_modes):
+    pyuff = pytest.importorskip("pyuff")
+    out = tmp_path / "cem.uff"
+    code, stdout, err = run_cli(["export", "uff", "--out", str(out), "--modes", "7,8,9"], capsys)
+    assert code == 0, err
+    sets = pyuff.UFF(str(out)).read_sets()
+    types = [s["type"] for s in sets]
+    assert types[:2] == [164, 2411] and types.count(55) == 3 and 82 in types
+    nodes = sets[1]
+    n = len(cem_structure.definition.node_names)
+    np.testing.assert_allclose(np.column_stack([nodes["x"], nodes["y"], nodes["z"]])[:n], cem_structure.xyz,
+                               rtol=0, atol=1e-12)
+    for s, number in zip([s for s in sets if s["type"] == 55], (7, 8, 9)):
+        assert s["mode_n"] == number
+        assert s["freq"] == pytest.approx(cem_modes.freq_hz[number - 1], rel=1e-5)  # E13.5 in the file
+        phi = cem_modes.phi[:, number - 1]
+        got = np.column_stack([s["r1"], s["r2"], s["r3"]])[:n].ravel()
+        np.testing.assert_allclose(got, phi[:3 * n], rtol=1e-5, atol=1e-5 * np.abs(phi).max())
+
+
+def test_test_records_in_uff_carry_units_and_stations(tmp_path, cem_structure):
+    pyuff = pytest.importorskip("pyuff")
+    from cemsim.exchange.uff import plant_channel, write_test_uff
+
+    channels = [plant_channel(cem_structure, n) for n in ("accel_3", "thruster_3", "oss1_x")]
+    assert [c.unit for c in channels] == ["m/s^2", "V", "rad"]
+    assert channels[0].direction == 2 and channels[2].direction == 4  # accelerometer 3 lateral; OSS #1 x rotation
+    t = np.arange(64) / 350.0
+    rng = np.random.default_rng(3)
+    records = rng.standard_normal((64, 3))
+    f = np.linspace(0.0, 10.0, 21)
+    frf = (1.0 + 2.0j) * rng.standard_normal((21, 1, 1))
+    path = write_test_uff(tmp_path / "test.uff", cem_structure, t=t, records=records, channels=channels, f_hz=f,
+                          frf=frf, outputs=channels[:1], inputs=channels[1:2])
+    functions = [s for s in pyuff.UFF(str(path)).read_sets() if s["type"] == 58]
+    assert [s["func_type"] for s in functions] == [1, 1, 1, 4]
+    assert [s["ordinate_axis_units_lab"].strip() for s in functions] == ["m/s^2", "V", "rad", "(m/s^2)/V"]
+    for k in range(3):
+        np.testing.assert_allclose(functions[k]["data"], records[:, k], rtol=1e-10)  # ASCII E20.12
+    np.testing.assert_allclose(functions[3]["data"], frf[:, 0, 0], rtol=1e-10)
+    np.testing.assert_allclose(functions[3]["x"], f, rtol=1e-12)
+    assert functions[3]["rsp_node"] == channels[0].node and functions[3]["ref_node"] == channels[1].node
+
+
+def test_simulate_random_writes_its_records_to_uff(tmp_path, capsys):
+    import json
+
+    pyuff = pytest.importorskip("pyuff")
+    out = tmp_path / "random.uff"
+    code, stdout, err = run_cli(["simulate", "h2-a1.4", "--duration", "4", "--uff", str(out), "--json"], capsys)
+    assert code == 0, err
+    result = json.loads(stdout)
+    functions = {s["id1"].strip(): s for s in pyuff.UFF(str(out)).read_sets() if s["type"] == 58}
+    los = functions["oss1_x"]
+    assert los["ordinate_axis_units_lab"].strip() == "rad" and los["abscissa_inc"] == pytest.approx(1 / 350)
+    assert np.sqrt(np.mean(los["data"] ** 2)) == pytest.approx(result["rms_arcsec"]["oss1x"] * ARCSEC, rel=1e-9)
+    assert np.sqrt(np.mean(functions["u_thruster_1"]["data"] ** 2)) == pytest.approx(result["rms_volts"][0], rel=1e-9)
+    assert functions["accel_3"]["ordinate_axis_units_lab"].strip() == "m/s^2"
+    assert functions["u_thruster_1"]["ordinate_axis_units_lab"].strip() == "V"
+    assert functions["u_thruster_1"]["rsp_node"] == 1 and functions["u_thruster_1"]["rsp_dir"] == 3

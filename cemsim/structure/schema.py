@@ -350,7 +350,9 @@ def resolve_model_path(name_or_path=None):
     if name_or_path is None:
         name_or_path = DEFAULT_MODEL
     candidate = Path(name_or_path)
-    if candidate.suffix == ".toml" or candidate.exists():
+    from cemsim.structure.nastran import BDF_SUFFIXES  # NASTRAN decks are model files too
+
+    if candidate.suffix == ".toml" or candidate.suffix.lower() in BDF_SUFFIXES or candidate.exists():
         if not candidate.is_file():
             raise ModelFileError(candidate, None, "is a folder, not a model file" if candidate.is_dir()
                                  else "no such model file")
@@ -365,6 +367,9 @@ def resolve_model_path(name_or_path=None):
 def load_model(name_or_path=None):
     """Load a model file (a path, or a name looked up in ``models/``) into a :class:`ModelDefinition`.
 
+    A path ending in ``.bdf``, ``.dat``, ``.nas``, ``.blk`` or ``.bulk`` is read as NASTRAN bulk data
+    (:func:`cemsim.structure.nastran.read_bdf`).
+
     Raises
     ------
     ModelFileError
@@ -372,6 +377,10 @@ def load_model(name_or_path=None):
         to unknown nodes; the message names the file and the key.
     """
     path = resolve_model_path(name_or_path)
+    from cemsim.structure.nastran import BDF_SUFFIXES, read_bdf
+
+    if path.suffix.lower() in BDF_SUFFIXES:  # NASTRAN bulk data (cemsim.structure.nastran)
+        return read_bdf(path)
     return model_from_dict(read_toml(path), str(path))
 
 
