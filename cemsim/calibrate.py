@@ -202,7 +202,8 @@ def calibrate(model=None, names=None, write=False, max_evaluations=400, progress
     write : bool
         Write the tuned values back into the model file.
     max_evaluations : int
-        Budget of model evaluations for the optimizer.
+        The most models evaluated, the initial model and the optimizer's finite-difference Jacobians included
+        (the tuned model reported is the best of them: it is not evaluated again).
     progress : bool
         Show a tqdm progress bar on stderr.
     start : dict, optional
@@ -247,48 +248,65 @@ def calibrate(model=None, names=None, write=False, max_evaluations=400, progress
     def values_of(x):
         # exp(log(bound)) may round just outside the bound, which the model file rejects
         return np.clip(np.exp(x), low_values, high_values)
-    start = time.perf_counter()
-    history = []
+    t_start = time.perf_counter()
+    history = []  # every model evaluated (the budget counts them all): (values, cost)
+    best = {}
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=max_evaluations, desc="calibrating", unit="model", leave=False)
+    n_extra = len(definition.extras.get("energy_targets", [])) + len(definition.extras.get("los_ratio_targets", []))
 
-    def fun(x):
-        values = dict(zip(names, values_of(x)))
-        trial = definition.with_parameters(**values)
+    class _BudgetSpent(Exception):
+        pass
+
+    def counted(trial, values):
+        """One model evaluation within the budget: residuals, matches and modes (None when the model fails)."""
+        if len(history) >= max_evaluations:
+            raise _BudgetSpent
         try:
             matches, modes = evaluate(trial, targets, fmax)
             r = _all_residuals(trial, matches, targets, modes)
         except CemsimError:
-            r = np.full(len(targets) + n_extra, 1.0)
-        history.append((values_of(x), float(r @ r)))
+            matches, modes, r = None, None, np.full(len(targets) + n_extra, 1.0)
+        cost = float(r @ r)
+        history.append((np.asarray(values, float), cost))
+        if modes is not None and cost < best.get("cost", np.inf):
+            best.update(cost=cost, values=np.asarray(values, float), matches=matches, modes=modes, r=r)
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(cost=f"{r @ r:.3g}")
-        return r
+            bar.set_postfix(cost=f"{cost:.3g}")
+        return r, matches, modes
 
-    n_extra = len(definition.extras.get("energy_targets", [])) + len(definition.extras.get("los_ratio_targets", []))
-    before, modes0 = evaluate(definition, targets, fmax)
-    r0 = _all_residuals(definition, before, targets, modes0)
-    if start:
-        definition = definition.with_parameters(**dict(zip(names, values_of(x0))))
-    solution = so.least_squares(fun, x0, bounds=(lower, upper), x_scale=1.0, diff_step=1e-3,
-                                max_nfev=max_evaluations, method="trf")
+    file_values = np.array([params[n].value for n in names], float)
+    r0, before, modes0 = counted(definition, file_values)
+    if before is None:
+        raise CemsimError(f"{path}: the model as written cannot be evaluated")
+    first = {"x": x0.copy(), "r": None if start else r0}  # without start values the optimizer starts at the file
+
+    def fun(x):
+        if first["r"] is not None and np.array_equal(x, first["x"]):
+            return first["r"]
+        values = values_of(x)
+        return counted(definition.with_parameters(**dict(zip(names, values))), values)[0]
+
+    try:
+        solution = so.least_squares(fun, x0, bounds=(lower, upper), x_scale=1.0, diff_step=1e-3,
+                                    max_nfev=max_evaluations, method="trf")
+        message = solution.message
+    except _BudgetSpent:
+        message = f"stopped at the budget of {max_evaluations} model evaluations (max_evaluations)"
     if bar is not None:
         bar.close()
-    best = min(history, key=lambda h: h[1]) if history else (values_of(x0), float(r0 @ r0))
-    tuned = dict(zip(names, map(float, best[0])))
-    after_def = definition.with_parameters(**tuned)
-    after, modes1 = evaluate(after_def, targets, fmax)
-    r1 = _all_residuals(after_def, after, targets, modes1)
+    tuned = dict(zip(names, map(float, best["values"])))
+    after, modes1, r1 = best["matches"], best["modes"], best["r"]
     result = CalibrationResult(
         model=definition.name, path=path,
         parameters={n: {"initial": params[n].value, "tuned": tuned[n], "bounds": list(params[n].bounds),
                         "unit": params[n].unit, "source": params[n].source} for n in names},
         before=before, after=after, cost_before=float(r0 @ r0), cost_after=float(r1 @ r1),
-        evaluations=len(history), seconds=time.perf_counter() - start, message=solution.message,
+        evaluations=len(history), seconds=time.perf_counter() - t_start, message=message,
         history=history, ordered=[bool(t.get("ordered", False)) for t in targets])
     los_targets = definition.extras.get("los_ratio_targets", [])
     if los_targets:

@@ -102,3 +102,24 @@ def test_calibration_rejects_untunable_parameters(pendulum_file):
         calibrate(pendulum_file, names=["nope"], progress=False)
     with pytest.raises(CemsimError, match="not tuned"):
         calibrate(pendulum_file, start={"bob_mass": 3.0}, progress=False)
+
+
+@pytest.mark.parametrize("budget", [1, 2, 5])
+def test_max_evaluations_is_the_most_models_evaluated(pendulum_file, monkeypatch, budget):
+    """``--max-evaluations N`` builds at most N models (before: 5 built 19: least_squares does not count the
+    finite-difference Jacobian, and the initial and tuned models came on top)."""
+    import cemsim.calibrate as cal
+
+    calls = []
+    real = cal.evaluate
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cal, "evaluate", counting)
+    result = calibrate(pendulum_file, max_evaluations=budget, progress=False)
+    assert len(calls) == result.evaluations <= budget
+    assert result.cost_after <= result.cost_before
+    if budget < 3:  # the pendulum has one tuned parameter: a step needs the start and one Jacobian column
+        assert "budget" in result.message
