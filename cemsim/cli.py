@@ -501,7 +501,8 @@ def _mse(args):
     from cemsim.damping.study import mse_study
 
     study = mse_study(model=args.model, layout=args.layout, properties=args.properties,
-                      temperature_F=args.temperature, exact=not args.no_exact, groups=_mse_modes(args))
+                      temperature_F=args.temperature, exact=not args.no_exact, groups=_mse_modes(args),
+                      progress=not args.json)
     if args.json:
         print(json.dumps(study, indent=2))
         return 0
@@ -533,10 +534,12 @@ def _crosscheck(args):
     from cemsim.structure import build_structure
 
     structure = build_structure(args.model)
-    results = {"undamped": frequency_crosscheck(structure)}
+    show = not args.json
+    results = {"undamped": frequency_crosscheck(structure, progress=show)}
     if args.damped.lower() != "none":
-        results["damped"] = frequency_crosscheck(structure, layout=args.damped)
-        results["damped_real_modes_mse"] = frequency_crosscheck(structure, layout=args.damped, complex_modes=False)
+        results["damped"] = frequency_crosscheck(structure, layout=args.damped, progress=show)
+        results["damped_real_modes_mse"] = frequency_crosscheck(structure, layout=args.damped, complex_modes=False,
+                                                                progress=show)
     if args.json:
         print(json.dumps({k: r.as_dict() for k, r in results.items()}, indent=2))
         return 0

@@ -103,7 +103,7 @@ def _modal_response(phi_b, phi_c, omega2, eta, w, accel):
 
 
 def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_modes=30.0, fmax_check=10.0,
-                         mse=None, modes=None, complex_modes=True):
+                         mse=None, modes=None, complex_modes=True, progress=False):
     """Compare the modal-sum responses (modes below ``fmax_modes``) with the direct sparse solution.
 
     Parameters
@@ -121,6 +121,8 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
     complex_modes : bool
         Damped model: the reduced model uses the complex modes of the damped structure (default);
         False uses the report's form, real modes with the MSE modal damping of eq. 4.19.
+    progress : bool
+        A bar of the direct sparse solves (their number as total) on stderr.
     """
     from cemsim.modal import solve_modes
     from cemsim.structure.assembly import axial_stiffness_matrix
@@ -135,8 +137,12 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
         bands = load_bands()
         lay = load_layout(layout) if isinstance(layout, str) else layout
         props = BandProperties(bands, "measured")
+        from cemsim.progress import Steps
+
+        prepare = Steps(f"crosscheck {lay.name} modes", ["banded MSE", "complex modes"], progress)
         if mse is None:
             mse = banded_mse(structure, lay, bands, props, fmax=fmax_modes)
+        prepare.advance()
         label = lay.name
         idx = mse.damper_index
         base = structure.layout.member_stiffness[idx]
@@ -154,6 +160,8 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
         # frequency (the exact check), so that both models represent the dampers the same way; the MSE
         # values (eq. 4.19) are the first-order approximation of these
         exact = exact_damping(structure, mse, props)
+        prepare.advance()
+        prepare.close()
         real_phi = np.column_stack([mse.mode_shape(r) for r in mse.rows])
         if complex_modes:
             # complex modes psi (psi^T M psi = 1) and lambda: sum psi psi^T / (lambda (1 + i eta0) - w^2) is the
@@ -180,6 +188,13 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
     phi_b = phi.T @ B  # unconjugated: psi^T B also for complex modes
     phi_c = C @ phi
 
+    f_hz = np.geomspace(0.05, fmax_check, 120) if f_hz is None else np.asarray(f_hz, float)
+    f_modes = np.sqrt(omega2) / _TWO_PI
+    checked = np.flatnonzero((f_modes > 0.5) & (f_modes <= fmax_check))
+    from cemsim.progress import progress_bar
+
+    bar = progress_bar(len(f_hz) + 41 * len(checked), f"crosscheck {label or 'undamped'}", "solve", progress)
+
     def direct(freqs):
         out = np.empty((len(freqs), C.shape[0], B.shape[1]), complex)
         for n, f in enumerate(freqs):
@@ -188,9 +203,9 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
             Y = C @ X
             Y[accel] *= -w * w
             out[n] = Y
+            bar.update(1)
         return out
 
-    f_hz = np.geomspace(0.05, fmax_check, 120) if f_hz is None else np.asarray(f_hz, float)
     w = _TWO_PI * f_hz
     H_direct = direct(f_hz)
     H_modal = _modal_response(phi_b, phi_c, omega2, eta_modes, w, accel)
@@ -198,9 +213,8 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
     # of the thruster -> accelerometer and of the thruster -> LOS response (the report's sigma plots),
     # where this mode makes that peak (its own term is at least half of the peak)
     peaks = []
-    f_modes = np.sqrt(omega2) / _TWO_PI
     groups = (("accelerometers", accel), ("LOS", ~accel))
-    for k in np.flatnonzero((f_modes > 0.5) & (f_modes <= fmax_check)):
+    for k in checked:
         half = max(eta_modes[k], 0.002)
         grid = f_modes[k] * np.linspace(1 - 2 * half, 1 + 2 * half, 41)
         Hd = direct(grid)
@@ -217,6 +231,7 @@ def frequency_crosscheck(structure, f_hz=None, layout=None, eta0=0.002, fmax_mod
             peaks.append({"mode": int(np.flatnonzero(keep)[k] + 1), "freq_hz": float(f_modes[k]), "outputs": name,
                           "peak_direct": float(sd), "peak_modal": float(sm),
                           "error_pct": float(100 * abs(sm / sd - 1.0))})
+    bar.close()
     # convergence of the residual with the number of modes kept
     convergence = []
     norm = np.linalg.norm(H_direct)

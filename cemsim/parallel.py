@@ -22,7 +22,7 @@ def evaluate_cases(func, cases, *, shared=(), extra=(), client=None, progress=Tr
     client : dask.distributed.Client, optional
         Evaluate on this cluster; serially without.
     progress : bool
-        A tqdm bar (serial) or dask's progress (cluster).
+        A tqdm bar on stderr with the number of cases as its total (serial, or as the cluster's tasks finish).
     desc, unit : str
         The progress bar's label and unit.
 
@@ -40,8 +40,11 @@ def evaluate_cases(func, cases, *, shared=(), extra=(), client=None, progress=Tr
     n = len(cases)
     scattered = client.scatter(list(shared), broadcast=True) if shared else []
     futures = client.map(func, *[[s] * n for s in scattered], cases, *[[e] * n for e in extra], pure=False)
-    if progress:
-        from distributed import progress as dask_progress
+    if progress:  # a tqdm bar on stderr (dask's own progress bar writes to stdout, which --json keeps clean)
+        from distributed import as_completed
+        from tqdm import tqdm
 
-        dask_progress(futures)
+        with tqdm(total=n, desc=desc, unit=unit, leave=False) as bar:
+            for _ in as_completed(futures):
+                bar.update(1)
     return client.gather(futures), str(client.scheduler.address)

@@ -222,7 +222,7 @@ def parameter_sensitivity(model=None, parameters=None, step=0.1, controller="h2-
     client : dask.distributed.Client, optional
         Evaluate the models on this cluster; serial without.
     progress : bool
-        A tqdm bar (serial) or dask's progress (cluster).
+        A tqdm bar on stderr with the number of cases as total (serial or on the cluster).
 
     Returns
     -------

@@ -173,7 +173,7 @@ def sweep(structure, cases, *, modes=None, intensity=None, client=None, progress
     client : dask.distributed.Client, optional
         Evaluate the cases on this cluster (the structure and modes are scattered once); serial without.
     progress : bool
-        A tqdm bar (serial) or dask's progress (cluster).
+        A tqdm bar on stderr with the number of cases as total (serial or on the cluster).
 
     Returns
     -------

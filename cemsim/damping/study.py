@@ -43,20 +43,31 @@ def _properties(name, bands, temperature_F):
 
 
 def mse_study(model=None, layout="phase2_60", properties="measured", temperature_F=None, exact=True, groups=(),
-              structure=None):
-    """Run the banded MSE prediction (and the exact check) and return a JSON-ready dict."""
+              structure=None, progress=False):
+    """Run the banded MSE prediction (and the exact check) and return a JSON-ready dict.
+
+    ``progress``: a bar of the steps (model, banded MSE, undamped modes, exact check) on stderr.
+    """
     from cemsim.damping.complex_modes import exact_damping
+    from cemsim.progress import Steps
     from cemsim.reference import match_modes, reference_modes
     from cemsim.structure import build_structure, load_model
 
     definition = structure.definition if structure is not None else load_model(model)
-    structure = structure if structure is not None else build_structure(definition)
     bands = load_bands()
     damper_layout = load_layout(layout)
     props = _properties(properties, bands, temperature_F)
-    result = banded_mse(structure, damper_layout, bands, props)
+    with Steps("mse", ["structure", "banded MSE", "undamped modes"] + (["exact check"] if exact else []),
+               enabled=progress) as steps:
+        structure = structure if structure is not None else build_structure(definition)
+        steps.advance()
+        result = banded_mse(structure, damper_layout, bands, props)
+        steps.advance()
+        undamped = solve_modes(structure)
+        steps.advance()
+        ex = exact_damping(structure, result, props) if exact else None
+        steps.advance()
     table = result.table()
-    undamped = solve_modes(structure)
     named = {m.matched_index: m for m in match_modes(undamped.table(), reference_modes(definition))
              if m.matched_index is not None and m.by_name}
     # track damped system modes to undamped modes: one-to-one by MAC
@@ -67,7 +78,6 @@ def mse_study(model=None, layout="phase2_60", properties="measured", temperature
     # inherent damping: Table 2.1's identified damping of the paired modes, 0.1 % for the others (§2.2.1)
     inherent_of = {int(r["index"]): float(r["id_damping_pct"]) for r in reference_modes(definition)
                    if "id_damping_pct" in r}
-    ex = exact_damping(structure, result, props) if exact else None
     modes = []
     for k, (row, named) in enumerate(zip(result.rows, table)):
         entry = {"index": row["index"], "band": row["band"], "number": row["number"], "freq_hz": row["freq_hz"],
