@@ -687,8 +687,14 @@ def _design(args):
             raise CemsimError(f"--save writes the controller as .npz (simulate and record read it): give a .npz "
                               f"path, not {args.save}")
         check_writable(args.save)
+    from cemsim.progress import Steps
+
+    steps = Steps("design", ["model", "modes", "synthesis", "evaluation"],
+                  enabled=not (args.json or args.auto_tune))  # --auto-tune has its own bar
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
     extra, text = {}, []
     if args.auto_tune:
         from cemsim.control.tune import auto_tune
@@ -704,6 +710,7 @@ def _design(args):
 
         design = design_lvf_spec(args.controller, modes, command_var_limit_v2=args.var_limit)
         controller = lvf_controller(design.spec)
+        steps.advance()
         if args.save_spec:
             try:
                 Path(args.save_spec).write_text(lvf_spec_toml(design.spec), encoding="utf-8")
@@ -712,9 +719,12 @@ def _design(args):
         extra["lvf_design"] = design.as_dict()
         text.append(design.summary())
         result = evaluate_controller(controller, structure, modes=modes)
+        steps.advance()
     else:
         controller = build_controller(args.controller, modes, tuned=args.tuned)
+        steps.advance()
         result = evaluate_controller(controller, structure, modes=modes)
+        steps.advance()
         if args.tuned:
             spec = tuned_spec
             model = structure.definition.name
@@ -724,6 +734,7 @@ def _design(args):
                         + f" ({spec.tuned_source})"
                         + ("" if model == spec.tuned_model else
                            f"\nNOTE: they were tuned on {spec.tuned_model}, this run uses the model {model}"))
+    steps.close()
     if args.save:
         from cemsim.control.saved import save_controller
 
@@ -753,15 +764,23 @@ def _loop_setup(args):
     from cemsim.control.saved import controller_from
     from cemsim.modal import solve_modes
     from cemsim.openloop import open_loop_rms
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
 
     controller = controller_from(args.controller, modes=None)
+    steps = Steps(args.command, ["model", "modes", "controller", "plant", "disturbance"],
+                  enabled=not getattr(args, "json", False))
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
     if controller is None:
         controller = controller_from(args.controller, modes=modes)
+    steps.advance()
     plant = evaluation_plant(modes, controller.plant, controller.layout, controller.sample_rate_hz)
+    steps.advance()
     intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
+    steps.advance()
     return structure, modes, controller, plant, intensity
 
 

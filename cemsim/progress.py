@@ -36,10 +36,13 @@ class Steps:
             self.bar.set_postfix_str(self.names[0])
 
     def advance(self):
+        """One step done (the bar closes itself after the last)."""
         self.done += 1
         self.bar.update(1)
         if self.done < len(self.names):
             self.bar.set_postfix_str(self.names[self.done])
+        else:
+            self.bar.close()
 
     def close(self):
         self.bar.close()
