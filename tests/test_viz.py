@@ -56,6 +56,24 @@ def test_glb_loads_back_with_the_counts_and_the_model_extent_in_metres(free_trus
     assert scene.COMPONENT_COLOURS["main_truss"] in colours
 
 
+def test_glb_has_one_node_per_component_and_payload_under_the_model(cem_structure, tmp_path):
+    path = scene.export_glb(cem_structure, tmp_path / "cem.glb")
+    loaded = trimesh.load(path, process=False)
+    definition = cem_structure.definition
+    components = {m.component for m in definition.members if m.kind != "cable"}
+    payloads = {f"payload_{p.name}" for p in definition.payloads}
+    assert set(loaded.geometry) == components | payloads
+    for name in components | payloads:
+        assert loaded.graph.transforms.parents[name] == "model"
+    merged = scene.truss_mesh(cem_structure)
+    assert sum(len(g.faces) for g in loaded.geometry.values()) == len(merged.faces)
+    assert sum(len(g.vertices) for g in loaded.geometry.values()) == len(merged.vertices)
+    # every part is in its component's colour (struts) and joint grey; the plates are dark boxes of 8 vertices
+    tower = {tuple(c) for c in np.asarray(loaded.geometry["laser_tower"].visual.vertex_colors)[:, :3]}
+    assert scene.COMPONENT_COLOURS["laser_tower"] in tower and scene.COMPONENT_COLOURS["main_truss"] not in tower
+    assert len(loaded.geometry["payload_forward_plate"].vertices) == 8
+
+
 def test_mesh_of_the_cem_has_tubes_nodes_and_payload_boxes(cem_structure):
     mesh = scene.truss_mesh(cem_structure)
     struts = sum(m.kind != "cable" for m in cem_structure.definition.members)
@@ -78,9 +96,9 @@ def test_glb_with_modes_holds_one_mesh_per_mode_displaced_by_scale_phi(free_trus
     path = scene.export_glb(free_truss, tmp_path / "modes.glb", up="z", modes=free_truss_modes, mode_numbers=[7],
                             scale=0.5)
     loaded = trimesh.load(path, process=False)
-    assert set(loaded.geometry) == {"model", "mode_7"}
+    assert set(loaded.geometry) == {"main_truss", "mode_7"}  # the free truss is one component, no payloads
     phi = free_truss_modes.phi[:3 * free_truss.layout.n_nodes, 6].reshape(-1, 3)
-    shift = loaded.geometry["mode_7"].vertices - loaded.geometry["model"].vertices
+    shift = loaded.geometry["mode_7"].vertices - scene.truss_mesh(free_truss).vertices
     # the node icosahedra follow their node: their vertices move by exactly 0.5 phi of the node
     n_strut_vertices = len(free_truss.definition.members) * len(trimesh.creation.cylinder(1, 1, sections=8).vertices)
     node_shift = shift[n_strut_vertices:].reshape(free_truss.layout.n_nodes, 12, 3)

@@ -57,12 +57,61 @@ def _save(plt, fig, out, dpi):
     return out
 
 
-def plot_model(model=None, out="model.png", cable_clip_in=80.0):
-    """Draw a model as a 3D wireframe with a side elevation and write it to an image file.
+#: Colours and legend names of the model's components (``component`` of members and nodes).
+_COMPONENT_STYLE = {"main_truss": ("#1f4e79", "main truss"), "laser_tower": ("#c55a11", "laser tower"),
+                    "reflector_tower": ("#7030a0", "reflector tower"), "suspension_truss": ("#548235",
+                                                                                      "suspension trusses"),
+                    "cable": ("0.45", "suspension cables")}
+_OTHER_COLOURS = ("#bf9000", "#2e75b6", "#a9d18e", "#f4b183")
 
-    Members are coloured by group; thrusters (red) and accelerometers (blue) are arrows along their
-    directions with their numbers; payloads (plates, gimbals) are squares at their centres of mass;
-    cables run up to their ceiling devices (triangles), clipped at ``cable_clip_in`` in the 3D view.
+
+def _component_colours(components):
+    out, k = {}, 0
+    for c in components:
+        if c in _COMPONENT_STYLE:
+            out[c] = _COMPONENT_STYLE[c]
+        else:
+            out[c] = (_OTHER_COLOURS[k % len(_OTHER_COLOURS)], c.replace("_", " "))
+            k += 1
+    return out
+
+
+def _place_labels(ax, items, fontsize=7, obstacles=()):
+    """Annotate ``items`` (x, y, text, colour) in a 2D view without overlaps: each label takes the first of a ring
+    of offsets whose box (estimated from the text length, in display pixels) hits no label placed before it and
+    no marker of ``obstacles`` (data points)."""
+    fig = ax.figure
+    fig.canvas.draw()  # fixes the transforms
+    scale = fig.dpi / 72.0
+    char_w, line_h = 0.6 * fontsize * scale, 1.25 * fontsize * scale
+    offsets = [(6, 5), (6, -13), (-6, 5), (-6, -13), (6, 17), (6, -25), (-6, 17), (-6, -25), (18, -4), (-18, -4),
+               (6, 29), (6, -37)]
+    r = 5 * scale
+    placed = [(px - r, py - r, px + r, py + r) for px, py in (ax.transData.transform(o) for o in obstacles)]
+    for x, y, text, colour in items:
+        px, py = ax.transData.transform((x, y))
+        lines = text.split("\n")
+        w, h = max(map(len, lines)) * char_w, len(lines) * line_h
+        for dx, dy in offsets:
+            ox, oy = dx * scale, dy * scale
+            left = px + ox if dx >= 0 else px + ox - w
+            box = (left, py + oy, left + w, py + oy + h)
+            if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in placed):
+                break
+        placed.append(box)
+        ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", fontsize=fontsize, color=colour,
+                    ha="left" if dx >= 0 else "right", va="bottom",
+                    bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+
+
+def plot_model(model=None, out="model.png", cable_clip_in=80.0):
+    """Draw a model: a 3/4 view, the side elevation and the plan, coloured by component, with its stations.
+
+    Members are coloured by component (main truss, towers, suspension trusses, cables), longerons drawn heavier
+    than battens and diagonals; the thruster/accelerometer stations are arrows along their axes, numbered (a
+    collocated thruster and accelerometer share one arrow; an axis normal to a view is a circled dot or cross);
+    payloads are squares (plates) and diamonds (gimbals) at their centres of mass, named in the plan; cables
+    run up to their ceiling devices, clipped at ``cable_clip_in`` above the structure.
 
     Parameters
     ----------
@@ -82,85 +131,130 @@ def plot_model(model=None, out="model.png", cable_clip_in=80.0):
     definition = model if hasattr(model, "node_xyz") else load_model(model)
     xyz = definition.node_xyz / IN
     index = {n: i for i, n in enumerate(definition.node_names)}
-    groups = sorted({m.group for m in definition.members if m.kind != "cable"})
-    cmap = plt.get_cmap("tab20")
-    colour = {g: cmap(k % 20) for k, g in enumerate(groups)}
+    components = list(dict.fromkeys(m.component for m in definition.members))
+    style = _component_colours(components)
 
     body_mask = np.array(definition.node_component) != "cable"
-    body = xyz[body_mask]
-    top_of_body = body[:, 2].max()
-    clip = top_of_body + cable_clip_in
+    body = xyz[body_mask] if body_mask.any() else xyz
+    clip = body[:, 2].max() + cable_clip_in
+    span = np.ptp(body, axis=0)
 
-    fig = plt.figure(figsize=(16, 12))
-    grid = fig.add_gridspec(3, 1, height_ratios=[1.6, 1.0, 0.8], left=0.05, right=0.80, top=0.96,
-                            bottom=0.05, hspace=0.12)
+    pad = 0.04 * span.max()
+    lo, hi = body.min(axis=0), body.max(axis=0)
+    side_top = hi[2] + pad + (0.5 * cable_clip_in if definition.cables else 0.0)
+    width = hi[0] - lo[0] + 2 * pad
+    heights = [0.20 * width, side_top - lo[2] + pad, hi[1] - lo[1] + 2 * pad]  # equal scales in both 2D views
+    fig_w = 15.0
+    fig_h = fig_w * 0.92 * sum(heights) / width / 0.78 + 1.2
+    fig = plt.figure(figsize=(fig_w, fig_h))
+    grid = fig.add_gridspec(3, 1, height_ratios=heights, left=0.06, right=0.98, top=1 - 0.55 / fig_h,
+                            bottom=0.95 / fig_h, hspace=0.22)
     ax = fig.add_subplot(grid[0], projection="3d")
     side = fig.add_subplot(grid[1])
     plan = fig.add_subplot(grid[2])
+    heavy = {"longeron", "cable"}
     for m in definition.members:
         seg = np.array([xyz[index[m.nodes[0]]], xyz[index[m.nodes[1]]]])
         if m.kind == "cable":
             if seg[:, 2].min() >= clip:
                 continue
             seg[:, 2] = np.minimum(seg[:, 2], clip)
-            col, lw = "0.45", 0.8
-        else:
-            col, lw = colour[m.group], 0.6
-        ax.plot(*seg.T, color=col, lw=lw)
-        side.plot(seg[:, 0], seg[:, 2], color=col, lw=lw * 0.8)
-        plan.plot(seg[:, 0], seg[:, 1], color=col, lw=lw * 0.8)
-    span = np.ptp(body, axis=0).max()
-    arrow = 0.05 * span
-    for stations, c, label in ((definition.thrusters, "red", "T"), (definition.accelerometers, "blue", "A")):
-        for st in stations:
-            p = xyz[index[st.node]]
-            d = st.direction * arrow * (1.0 if label == "T" else 0.7)
-            ax.quiver(*p, *d, color=c, lw=1.5, arrow_length_ratio=0.3)
-            ax.text(*(p + d * 1.15), f"{label}{st.index}", color=c, fontsize=7)
-            for view, (i, j) in ((side, (0, 2)), (plan, (0, 1))):
-                if abs(d[i]) + abs(d[j]) > 1e-9:
-                    view.annotate("", xy=(p[i] + d[i], p[j] + d[j]), xytext=(p[i], p[j]),
-                                  arrowprops=dict(arrowstyle="->", color=c, lw=1.2))
-                view.annotate(f"{label}{st.index}", (p[i] + d[i], p[j] + d[j]), color=c, fontsize=6)
-    for p in definition.payloads:
-        cg = p.cg / IN
-        marker = "D" if "gimbal" in p.name else "s"
-        ax.scatter(*cg, marker=marker, s=40, color="k")
-        ax.text(*cg, " " + p.name.replace("_", " "), fontsize=7)
-        side.scatter(cg[0], cg[2], marker=marker, s=30, color="k")
-        plan.scatter(cg[0], cg[1], marker=marker, s=30, color="k")
+        colour = style[m.component][0]
+        lw = 1.1 if m.kind in heavy else 0.5
+        ax.plot(*seg.T, color=colour, lw=lw * 0.8)
+        side.plot(seg[:, 0], seg[:, 2], color=colour, lw=lw)
+        plan.plot(seg[:, 0], seg[:, 1], color=colour, lw=lw)
+
+    # stations: one arrow per node and axis, numbered; a collocated thruster/accelerometer pair shares it
+    arrow = 0.04 * span.max()
+    stations = {}
+    for kind, group in (("T", definition.thrusters), ("A", definition.accelerometers)):
+        for st in group:
+            key = (definition.aliases.get(st.node, st.node), tuple(np.round(st.direction, 6)))
+            stations.setdefault(key, {}).setdefault(kind, []).append(st.index)
+    colours = {"TA": "#c00000", "T": "red", "A": "blue"}
+    labels = {side: [], plan: []}
+    for (node, direction), kinds in stations.items():
+        p = xyz[index[node]]
+        d = np.asarray(direction) * arrow
+        both = "T" in kinds and "A" in kinds and kinds["T"] == kinds["A"]
+        tag = "TA" if both else "T" if "T" in kinds else "A"
+        colour = colours[tag]
+        text = ",".join(map(str, kinds["T"])) if both else " ".join(f"{k}{','.join(map(str, v))}"
+                                                                    for k, v in kinds.items())
+        ax.quiver(*p, *d, color=colour, lw=1.4, arrow_length_ratio=0.35)
+        for view, (i, j), normal in ((side, (0, 2), 1), (plan, (0, 1), 2)):
+            if abs(d[i]) + abs(d[j]) > 1e-9 * arrow:
+                view.annotate("", xy=(p[i] + d[i], p[j] + d[j]), xytext=(p[i], p[j]),
+                              arrowprops=dict(arrowstyle="-|>", color=colour, lw=1.3, mutation_scale=9))
+                at = (p[i] + d[i], p[j] + d[j])
+            else:  # along the view's normal: a dot (towards the viewer) or a cross
+                toward = d[normal] > 0 if view is plan else d[normal] < 0  # side view looks along +y
+                view.scatter([p[i]], [p[j]], s=36, facecolor="white", edgecolor=colour, lw=1.2, zorder=5)
+                view.scatter([p[i]], [p[j]], s=10 if toward else 22, marker="o" if toward else "x", color=colour,
+                             lw=1.0, zorder=6)
+                at = (p[i], p[j])
+            labels[view].append((*at, text, colour))
+    for payload in definition.payloads:
+        cg = payload.cg / IN
+        marker = "D" if "gimbal" in payload.name else "s"
+        ax.scatter(*cg, marker=marker, s=30, color="k", depthshade=False)
+        side.scatter(cg[0], cg[2], marker=marker, s=28, color="k", zorder=4)
+        plan.scatter(cg[0], cg[1], marker=marker, s=28, color="k", zorder=4)
+        labels[plan].append((cg[0], cg[1], payload.name.replace("_", " "), "k"))
+    hanging = {}  # cables seen at one point of the side view: one label
     for c in definition.cables:
         bottom = xyz[index[c.node]]
-        ax.scatter(*bottom, marker="^", color="darkgreen", s=30)
-        side.scatter(bottom[0], bottom[2], marker="^", s=40, color="darkgreen")
-        plan.scatter(bottom[0], bottom[1], marker="^", s=40, color="darkgreen")
-        plan.annotate(f"cable to PESD {c.device_id}\n({c.length / IN:.0f} in)", (bottom[0], bottom[1]),
-                      fontsize=6, xytext=(4, 4), textcoords="offset points", color="darkgreen")
-    centre = body.mean(axis=0)
-    half = np.ptp(body, axis=0).max() / 2
-    ax.set_xlim(centre[0] - half, centre[0] + half)
-    ax.set_ylim(centre[1] - half / 4, centre[1] + half / 4)
-    ax.set_zlim(centre[2] - half / 4, centre[2] + half / 4)
-    ax.set_box_aspect((4, 1, 1))
-    ax.set_xlabel("x (in)")
+        ax.scatter(*bottom, marker="^", color="darkgreen", s=24, depthshade=False)
+        side.scatter(bottom[0], bottom[2], marker="^", s=34, color="darkgreen", zorder=4)
+        plan.scatter(bottom[0], bottom[1], marker="^", s=34, color="darkgreen", zorder=4)
+        hanging.setdefault((round(bottom[0], 1), round(bottom[2], 1)), []).append(c)
+    for (x, z), group in hanging.items():
+        lengths = sorted({round(c.length / IN) for c in group})
+        labels[side].append((x, z, f"{len(group)} cable{'s' * (len(group) > 1)}, "
+                             f"{'/'.join(map(str, lengths))} in\nto PESD {', '.join(str(c.device_id) for c in group)}",
+                             "darkgreen"))
+
+    for view, (_, j), title in ((side, (0, 2), "side elevation (x-z), looking along +y"),
+                                (plan, (0, 1), "plan (x-y), looking down")):
+        view.set_aspect("equal")
+        view.set_xlim(lo[0] - pad, hi[0] + pad)
+        view.set_ylim(lo[j] - pad, side_top if view is side else hi[j] + pad)
+        view.set_xlabel("x (in)")
+        view.set_ylabel(f"{'zy'[view is plan]} (in)")
+        view.set_title(title, fontsize=9, loc="left")
+        view.grid(alpha=0.25)
+    points = ([xyz[index[definition.aliases.get(st.node, st.node)]] for st in definition.thrusters]
+              + [p.cg / IN for p in definition.payloads] + [xyz[index[c.node]] for c in definition.cables])
+    for view, (i, j) in ((side, (0, 2)), (plan, (0, 1))):
+        obstacles = [(x, y) for x, y, _, _ in labels[view]] + [(q[i], q[j]) for q in points]
+        _place_labels(view, labels[view], fontsize=7.5, obstacles=obstacles)
+    centre = 0.5 * (lo + hi)
+    half = 0.5 * span
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(centre[1] - half[1] - pad, centre[1] + half[1] + pad)
+    ax.set_zlim(lo[2] - pad, hi[2] + pad)
+    ax.set_box_aspect((span[0], span[1] + 2 * pad, span[2] + 2 * pad), zoom=1.3)
+    ax.view_init(elev=22, azim=-62)
+    ax.set_xlabel("x (in)", labelpad=8)
     ax.set_ylabel("y (in)")
     ax.set_zlabel("z (in)")
-    ax.set_title(f"{definition.name}: {len(definition.members)} members, {len(definition.node_names)} nodes, "
-                 f"{len(definition.payloads)} rigid payloads (cables clipped {cable_clip_in:g} in above the top)")
-    for view, ylabel, title in ((side, "z (in)", "side elevation (x-z)"), (plan, "y (in)", "plan (x-y)")):
-        view.set_aspect("equal")
-        view.set_xlabel("x (in)")
-        view.set_ylabel(ylabel)
-        view.set_title(title, fontsize=9)
-        view.grid(alpha=0.3)
-    handles = [Line2D([], [], color=colour[g], lw=2, label=g) for g in groups]
-    handles += [Line2D([], [], color="0.45", lw=2, label="suspension cables"),
-                Line2D([], [], color="red", lw=2, label="thruster"),
-                Line2D([], [], color="blue", lw=2, label="accelerometer"),
-                Line2D([], [], color="k", marker="s", ls="", label="plate (square) / gimbal (diamond)"),
+    ax.tick_params(labelsize=7)
+    ax.yaxis.set_major_locator(plt.MaxNLocator(3))
+    ax.zaxis.set_major_locator(plt.MaxNLocator(4))
+    fig.suptitle(f"{definition.name}: {len(definition.members)} members, {len(definition.node_names)} nodes, "
+                 f"{len(definition.payloads)} rigid payloads, {len(definition.thrusters)} thrusters, "
+                 f"{len(definition.accelerometers)} accelerometers (cables clipped {cable_clip_in:g} in above the "
+                 "structure)", fontsize=11)
+    handles = [Line2D([], [], color=style[c][0], lw=2.5, label=style[c][1]) for c in components]
+    handles += [Line2D([], [], color=colours["TA"], marker=r"$\rightarrow$", ms=12, ls="",
+                       label="thruster + accelerometer n (collocated)"),
+                Line2D([], [], color="k", marker="s", ls="", label="plate"),
+                Line2D([], [], color="k", marker="D", ls="", label="gimbal"),
                 Line2D([], [], color="darkgreen", marker="^", ls="", label="cable attachment")]
-    fig.legend(handles=handles, loc="center right", fontsize=6, ncol=1, frameon=False)
-    return _save(plt, fig, out, dpi=130)
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8.5, frameon=False,
+               bbox_to_anchor=(0.5, 0.01))
+    return _save(plt, fig, out, dpi=140)
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -280,8 +280,12 @@ def export_glb(structure, path, *, up="y", modes=None, mode_numbers=(), scale=No
         ``"y"`` (default) follows glTF's convention (+y up, metres): the model's (x, y, z) is written as
         (x, z, -y); ``"z"`` writes the model's axes unchanged.
     modes : cemsim.modal.Modes, optional
-        With ``mode_numbers``: the file holds the mesh ``model`` and one mesh ``mode_<n>`` per mode, displaced by
-        ``scale * phi`` (default scale as :func:`mode_shape_frames`).
+        With ``mode_numbers``: the file also holds one mesh ``mode_<n>`` per mode, displaced by ``scale * phi``
+        (default scale as :func:`mode_shape_frames`).
+
+    The model is a node ``model`` with one child node (and mesh) per component: ``main_truss``,
+    ``laser_tower``, ``reflector_tower``, ``suspension_truss`` (``cable`` with ``cables``), each with its joints,
+    and ``payload_<name>`` per plate or gimbal, so a viewer can hide, select or recolour each.
     mode_numbers : sequence of int
         1-based mode indices.
     **mesh_options
@@ -299,9 +303,10 @@ def export_glb(structure, path, *, up="y", modes=None, mode_numbers=(), scale=No
     path = Path(path)
     if path.suffix.lower() != ".glb":
         raise CemsimError(f"{path}: a glTF binary file must end in .glb")
-    meshes = {"model": truss_mesh(structure, **mesh_options)}
+    model_mesh = truss_mesh(structure, **mesh_options)
+    meshes = _component_parts(structure, model_mesh, mesh_options)
     if modes is not None:
-        radius = meshes["model"].metadata["strut_radius_m"]
+        radius = model_mesh.metadata["strut_radius_m"]
         for n in mode_numbers:
             f = mode_shape_frames(structure, modes, int(n), scale=scale, n_frames=4,
                                   cables=mesh_options.get("cables", False))
@@ -312,14 +317,49 @@ def export_glb(structure, path, *, up="y", modes=None, mode_numbers=(), scale=No
         if up == "y":
             v = mesh.vertices
             mesh.vertices = np.column_stack([v[:, 0], v[:, 2], -v[:, 1]])  # a proper rotation: windings stay
-    data = (meshes["model"].export(file_type="glb") if len(meshes) == 1
-            else trimesh.Scene(meshes).export(file_type="glb"))
+    scene = trimesh.Scene()
+    scene.graph.update(frame_to="model", frame_from=scene.graph.base_frame)  # the model: a parent node
+    for name, mesh in meshes.items():
+        parent = "model" if not name.startswith("mode_") else scene.graph.base_frame
+        scene.add_geometry(mesh, geom_name=name, node_name=name, parent_node_name=parent)
+    data = scene.export(file_type="glb")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)
     except OSError as exc:
         raise CemsimError(f"cannot write {path}: {exc}") from None
     return path
+
+
+def _component_parts(structure, mesh, mesh_options):
+    """The merged mesh of :func:`truss_mesh` split into one mesh per component (its struts and joints: main_truss,
+    laser_tower, ..., cable) and one per payload (``payload_<name>``), in the order of the merged mesh's blocks."""
+    trimesh = _trimesh()
+    keep, segments = _drawn_members(structure, mesh_options.get("cables", False))
+    members = [structure.definition.members[k] for k in keep]
+    n_tube = len(trimesh.creation.cylinder(radius=1.0, height=1.0, sections=int(mesh_options.get("sections", 8))
+                                           ).faces)
+    nodes = _drawn_nodes(structure, segments)
+    node_part = {}
+    for m, (a, b) in zip(members, segments):  # a joint belongs to the first component drawn through it
+        node_part.setdefault(int(a), m.component)
+        node_part.setdefault(int(b), m.component)
+    labels = [m.component for m in members for _ in range(n_tube)]
+    labels += [node_part[int(n)] for n in nodes for _ in range(20)]
+    labels += [f"payload_{p.name}" for p in structure.definition.payloads for _ in range(12)]
+    labels = np.array(labels)
+    if labels.size != len(mesh.faces):  # the block layout of truss_mesh changed: keep the merged mesh
+        return {"model": mesh}
+    colours = np.asarray(mesh.visual.vertex_colors)
+    parts = {}
+    for name in dict.fromkeys(labels):
+        faces = np.asarray(mesh.faces)[labels == name]
+        used, inverse = np.unique(faces.ravel(), return_inverse=True)
+        part = trimesh.Trimesh(vertices=np.asarray(mesh.vertices)[used], faces=inverse.reshape(-1, 3),
+                               vertex_colors=colours[used], process=False)
+        part.metadata.update({"model": structure.name, "units": "m", "component": name})
+        parts[name] = part
+    return parts
 
 
 # ------------------------------------------------------------------------------------------------------------
