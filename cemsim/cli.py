@@ -298,10 +298,12 @@ def _build_parser():
     p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
                    help="uff: modes solved up to this frequency (Hz; default 30)")
 
-    p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values")
-    p.add_argument("what", choices=["model", "frf", "sigma"],
-                   help="model: 3D wireframe; frf: Bode plots of output/input pairs; sigma: singular values of "
-                        "thrusters -> LOS and thrusters -> accelerometers")
+    p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values, "
+                                    "MAC matrices")
+    p.add_argument("what", choices=["model", "frf", "sigma", "mac"],
+                   help="model: 3/4 view, side elevation and plan; frf: Bode plots of output/input pairs (unwrapped "
+                        "phase, the report's identified frequencies marked); sigma: singular values of thrusters -> "
+                        "LOS and thrusters -> accelerometers; mac: MAC matrix of two sets of modes (--versus)")
     _add_model(p)
     p.add_argument("--out", default=None, metavar="FILE", help="output image (default: WHAT.png)")
     p.add_argument("--damped", default=None, metavar="LAYOUT",
@@ -310,7 +312,14 @@ def _build_parser():
     p.add_argument("--pairs", default=None, metavar="OUT:IN,...",
                    help="frf: output:input pairs, e.g. accel_3:thruster_3,oss1_x:thruster_1")
     p.add_argument("--fmin", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: lowest Hz (0.05)")
-    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: highest Hz (30)")
+    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
+                   help="frf/sigma: highest Hz (30); mac: modes up to this frequency (12)")
+    p.add_argument("--versus", default=None, metavar="damped|self|MODEL",
+                   help="mac: the second set of modes: damped (the banded MSE modes of --damped, default phase2_60), "
+                        "self (AutoMAC) or another model file (.toml or .bdf, sharing node names)")
+    p.add_argument("--dofs", choices=["all", "stations"], default=None,
+                   help="mac: all common DOFs, mass-weighted (default), or the 8 accelerometer axes (what a test "
+                        "sees: with --versus self, which modes the sensors cannot tell apart)")
     return parser
 
 
@@ -446,6 +455,12 @@ def _plot(args):
 
     out = args.out or f"{args.what}.png"
     check_image_path(out)  # before the (slow) model
+    if args.what != "mac":
+        given = [o for o, v in (("--versus", args.versus), ("--dofs", args.dofs)) if v is not None]
+        if given:
+            raise CemsimError(f"{', '.join(given)}: for 'plot mac', not 'plot {args.what}'")
+    if args.what == "mac":
+        return _plot_mac(args, out)
     if args.what == "model":
         given = [o for o, v in (("--damped", args.damped), ("--ids", args.ids or None), ("--pairs", args.pairs),
                                 ("--fmin", args.fmin), ("--fmax", args.fmax)) if v is not None]
@@ -465,24 +480,104 @@ def _plot(args):
     pairs = _pairs(args.pairs) if args.pairs is not None else None
     from cemsim.modal import solve_modes
     from cemsim.plant import damped_plant, plant_from_modes
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
     from cemsim.viz.plots import DEFAULT_PAIRS, plot_frf, plot_sigma
 
+    steps = Steps(f"plot {args.what}", ["model", "modes", "plants", "drawing"])
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
     plants = {"undamped" + (" (Table 2.1 ID)" if args.ids else ""): plant_from_modes(modes, identified=args.ids)}
     if args.damped is not None:
         plants[f"damped {args.damped}" + (" (Table 2.3 ID)" if args.ids else "")] = damped_plant(
             structure, args.damped, identified=args.ids, undamped_modes=modes)
+    steps.advance()
     if pairs:
         first = next(iter(plants.values()))
         first.output_index([o for o, _ in pairs])  # unknown names: a SignalError naming them
         first.input_index([i for _, i in pairs])
     if args.what == "frf":
-        path = plot_frf(plants, out, pairs or DEFAULT_PAIRS, (args.fmin, args.fmax))
+        from cemsim.plant import TABLE_2_1_IDENTIFIED, TABLE_2_3_IDENTIFIED
+
+        reference = {"report Table 2.1 ID (undamped test)": [v[2] for v in TABLE_2_1_IDENTIFIED.values()]}
+        if args.damped is not None:
+            reference["report Table 2.3 ID (damped test)"] = [v[0] for v in TABLE_2_3_IDENTIFIED.values()]
+        path = plot_frf(plants, out, pairs or DEFAULT_PAIRS, (args.fmin, args.fmax), reference_hz=reference)
     else:
         path = plot_sigma(plants, out, (args.fmin, args.fmax))
+    steps.advance()
     print(f"wrote {path}")
+    return 0
+
+
+def _short(text, width=40):
+    """``text`` cut at a word boundary to at most ``width`` characters (an ellipsis marks the cut)."""
+    if len(text) <= width:
+        return text
+    return text[:width - 1].rsplit(" ", 1)[0] + "\u2026"
+
+
+def _plot_mac(args, out):
+    """``cemsim plot mac``: the modes of --model against --versus (damped, self or a model file)."""
+    import numpy as np
+
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure
+    from cemsim.viz.plots import model_mac, plot_mac
+
+    given = [o for o, v in (("--ids", args.ids or None), ("--pairs", args.pairs), ("--fmin", args.fmin))
+             if v is not None]
+    if given:
+        raise CemsimError(f"{', '.join(given)}: not for 'plot mac'")
+    versus = args.versus or "damped"
+    if args.damped is not None and versus != "damped":
+        raise CemsimError("--damped names the layout of --versus damped")
+    fmax = 12.0 if args.fmax is None else args.fmax
+    dofs = args.dofs or "all"
+    structure = build_structure(args.model, cross_check=False)
+    modes = solve_modes(structure, fmax=fmax)
+    names = modes.describe()
+    rows = [f"{k + 1}  {f:.3f} Hz  {_short(names[k])}" for k, f in enumerate(modes.freq_hz)]
+    if versus == "damped":
+        from cemsim.plant.build import damped_modal_data, track_modes
+
+        layout = args.damped or "phase2_60"
+        freq, zeta, phi = damped_modal_data(structure, layout)
+        keep = freq <= fmax
+        freq, zeta, phi = freq[keep], zeta[keep], phi[:, keep]
+        tracked = track_modes(structure, phi, modes)
+        cols = [f"{k + 1}  {f:.3f} Hz  {100 * z:.2f} %" + (f"  ({t + 1})" if t >= 0 else "")
+                for k, (f, z, t) in enumerate(zip(freq, zeta, tracked))]
+        other, title = structure, f"{structure.name}: undamped modes vs damped {layout} (banded MSE) modes"
+        col_title = f"damped {layout} modes (total damping; tracked undamped mode)"
+    elif versus == "self":
+        phi, cols, other = modes.phi, rows, structure
+        title = f"{structure.name}: AutoMAC of the modes below {fmax:g} Hz"
+        col_title = "modes"
+    else:
+        other = build_structure(versus, cross_check=False)
+        other_modes = solve_modes(other, fmax=fmax)
+        phi = other_modes.phi
+        other_names = other_modes.describe()
+        cols = [f"{k + 1}  {f:.3f} Hz  {_short(other_names[k])}" for k, f in enumerate(other_modes.freq_hz)]
+        title = f"{structure.name} ({structure.definition.source_path}) vs {other.definition.source_path}"
+        col_title = f"modes of {Path(versus).name}"
+    m = model_mac(structure, modes.phi, other, phi, dofs=dofs)
+    where = ("on the 8 accelerometer axes (unweighted)" if dofs == "stations"
+             else "mass-weighted, common DOFs")
+    path = plot_mac(m, out, rows, cols, f"{title}\nMAC {where}, modes below {fmax:g} Hz",
+                    f"{'undamped ' if versus == 'damped' else ''}modes of {structure.name}", col_title)
+    if versus == "self":
+        off = m - np.diag(np.diag(m))
+        i, j = np.unravel_index(int(np.argmax(off)), off.shape)
+        print(f"wrote {path}: {m.shape[0]} x {m.shape[1]} AutoMAC ({where}); largest off-diagonal {off[i, j]:.3f} "
+              f"(modes {i + 1} and {j + 1}), {int(np.sum(np.triu(off, 1) > 0.8))} pairs above 0.8")
+        return 0
+    best = m.max(axis=1)
+    print(f"wrote {path}: {m.shape[0]} x {m.shape[1]} MAC ({where}); best match per mode: median "
+          f"{np.median(best):.3f}, lowest {best.min():.3f} (mode {int(np.argmin(best)) + 1})")
     return 0
 
 

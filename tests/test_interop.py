@@ -243,3 +243,48 @@ def test_simulate_random_writes_its_records_to_uff(tmp_path, capsys):
     assert functions["accel_3"]["ordinate_axis_units_lab"].strip() == "m/s^2"
     assert functions["u_thruster_1"]["ordinate_axis_units_lab"].strip() == "V"
     assert functions["u_thruster_1"]["rsp_node"] == 1 and functions["u_thruster_1"]["rsp_dir"] == 3
+
+
+# --- pictures ----------------------------------------------------------------------------------------------------
+def test_continuous_phase_is_the_wrapped_phase_without_spurious_turns(evaluation_plant):
+    """The FRF plots' phase: equal to the response's phase modulo 360 deg, continuous, and no 360-deg turns where
+    np.unwrap adds them (oss1_y/thruster_3 on a 2500-point grid: -3110 deg at 30 Hz)."""
+    from cemsim.viz.plots import _continuous_phase_deg
+
+    f = np.geomspace(0.05, 30.0, 2500)
+    h = evaluation_plant.frequency_response(f, ["thruster_3"], ["oss1_y"]).response[0, 0]
+    phase = _continuous_phase_deg(evaluation_plant, "oss1_y", "thruster_3", f, h)
+    assert np.max(np.abs(np.angle(np.exp(1j * np.radians(phase)) / np.exp(1j * np.angle(h))))) < np.radians(1e-3)
+    assert abs(phase[0]) <= 180.0
+    # the lag at 30 Hz is bounded by the poles above the zeros: relative degree 3 (thruster lag, Bessel filter...)
+    # plus the Pade delay's phase, far from the naive unwrap's -3110 deg
+    assert phase.min() > -540.0
+    naive = np.degrees(np.unwrap(np.angle(h)))
+    assert naive.min() < phase.min() - 360.0  # the route it replaces does add turns here
+
+
+def test_model_mac_of_a_model_with_itself_and_a_copy_of_its_file(tmp_path, free_truss, free_truss_modes):
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure
+    from cemsim.structure.nastran import write_bdf
+    from cemsim.viz.plots import model_mac
+
+    phi = free_truss_modes.phi[:, 6:16]
+    m = model_mac(free_truss, phi, free_truss, phi)
+    np.testing.assert_allclose(np.diag(m), 1.0, rtol=0, atol=1e-12)
+    assert np.all(m <= 1 + 1e-12)
+    # a second model of the same truss (written by cemsim as a NASTRAN deck): the same modes, node for node
+    write_bdf(free_truss.definition, tmp_path / "free.bdf")
+    other = build_structure(str(tmp_path / "free.bdf"))
+    m2 = model_mac(free_truss, phi, other, solve_modes(other, fmax=120.0).phi[:, 6:16])
+    assert np.min(np.max(m2, axis=1)) > 1 - 1e-8
+
+
+def test_plot_mac_cli_automac_at_the_stations(tmp_path, capsys):
+    out = tmp_path / "mac.png"
+    code, stdout, err = run_cli(["plot", "mac", "--versus", "self", "--dofs", "stations", "--fmax", "3",
+                                 "--out", str(out)], capsys)
+    assert code == 0, err
+    assert out.stat().st_size > 10_000 and "AutoMAC" in stdout and "largest off-diagonal" in stdout
+    code, _, err = run_cli(["plot", "model", "--versus", "self", "--out", str(out)], capsys)
+    assert code == 2 and "--versus" in err

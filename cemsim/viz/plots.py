@@ -8,7 +8,8 @@ import numpy as np
 
 from cemsim.structure import load_model
 
-__all__ = ["DEFAULT_PAIRS", "check_image_path", "plot_dwell", "plot_frf", "plot_model", "plot_sigma"]
+__all__ = ["DEFAULT_PAIRS", "check_image_path", "model_mac", "plot_dwell", "plot_frf", "plot_mac", "plot_model",
+           "plot_sigma"]
 
 IN = 0.0254
 
@@ -281,7 +282,7 @@ def _freq_grid(plants, f_range, n):
     return np.unique(np.concatenate([f] + [e * (1 + d) for e in extra for d in (-1e-3, 0.0, 1e-3)]))
 
 
-def plot_frf(plants, out="frf.png", pairs=DEFAULT_PAIRS, f_range=(0.05, 30.0), n=2500):
+def plot_frf(plants, out="frf.png", pairs=DEFAULT_PAIRS, f_range=(0.05, 30.0), n=2500, reference_hz=None):
     """Bode magnitude and phase of (output, input) pairs of one or more plants, in the report's units.
 
     Parameters
@@ -296,6 +297,12 @@ def plot_frf(plants, out="frf.png", pairs=DEFAULT_PAIRS, f_range=(0.05, 30.0), n
         Frequency range (Hz), logarithmic axis.
     n : int
         Points (the modes' frequencies are added).
+    reference_hz : dict label -> sequence of float, optional
+        The report's values to mark: e.g. ``{"Table 2.1 ID": [1.775, 2.432, ...]}`` (dotted lines with the
+        label in the legend).
+
+    The phase is unwrapped along frequency (continuous through the resonances and the actuator, filter and delay
+    lags), starting within +-180 deg at the lowest frequency.
 
     Returns
     -------
@@ -317,25 +324,68 @@ def plot_frf(plants, out="frf.png", pairs=DEFAULT_PAIRS, f_range=(0.05, 30.0), n
             r, c = divmod(k, ncol)
             h = resp[o, i]
             axes[2 * r, c].loglog(f, np.abs(h), lw=0.9, label=label)
-            axes[2 * r + 1, c].semilogx(f, np.degrees(np.angle(h)), lw=0.9, label=label)
+            phase = _continuous_phase_deg(plant, o, i, f, h)
+            axes[2 * r + 1, c].semilogx(f, phase, lw=0.9, label=label)
+    styles = ("k", "0.45", "C3")
     for k, (o, i) in enumerate(pairs):
         r, c = divmod(k, ncol)
         axes[2 * r, c].set_title(f"{o} / {i}", fontsize=9)
         axes[2 * r, c].set_ylabel(f"|H| ({report_unit(o)}/V)")
-        axes[2 * r + 1, c].set_ylabel("phase (deg)")
-        axes[2 * r + 1, c].set_yticks([-180, -90, 0, 90, 180])
+        axes[2 * r + 1, c].set_ylabel("phase, unwrapped (deg)")
+        axes[2 * r + 1, c].yaxis.set_major_locator(plt.MaxNLocator(nbins=5, steps=[1.8, 3.6, 4.5, 9]))
         axes[2 * r + 1, c].set_xlabel("frequency (Hz)")
+        for (label, freqs), colour in zip((reference_hz or {}).items(), styles):
+            inside = [x for x in freqs if f_range[0] <= x <= f_range[1]]
+            for j, x in enumerate(inside):
+                for ax in (axes[2 * r, c], axes[2 * r + 1, c]):
+                    ax.axvline(x, color=colour, ls=":", lw=0.8, label=label if (j == 0 and ax is axes[0, 0])
+                               else None)
         for ax in (axes[2 * r, c], axes[2 * r + 1, c]):
             ax.grid(alpha=0.3, which="both")
     for k in range(len(pairs), nrow * ncol):
         r, c = divmod(k, ncol)
         axes[2 * r, c].axis("off")
         axes[2 * r + 1, c].axis("off")
-    axes[0, 0].legend(fontsize=7)
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=len(names), fontsize=8, frameon=False)
     fig.suptitle("Thruster command to accelerometer / LOS frequency responses (actuator/sensor dynamics, delay)",
                  fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.035, 1, 1))
     return _save(plt, fig, out, dpi=120)
+
+
+def _continuous_phase_deg(plant, output, inp, f, h):
+    """The phase of ``h`` (one channel of ``plant`` at ``f`` Hz) unwrapped exactly, in degrees.
+
+    ``np.unwrap`` of a lightly damped truss's response adds spurious turns of 360 deg wherever the grid steps over a
+    close pole-zero pair (measured here on oss1_y/thruster_3: -3110 deg at 30 Hz on 2500 points, where the lag is
+    -381 deg). The channel's phase is the sum of arg(j w - z) over its transmission zeros less arg(j w - p) over
+    its poles, each term continuous in w: it is used when it agrees with the response's own phase modulo 360 deg
+    within 0.5 deg at every point (2e-5 deg here), else the response is unwrapped numerically. The phase at the
+    lowest frequency lies within +-180 deg.
+    """
+    import warnings
+
+    wrapped = np.angle(h)
+    try:
+        import control
+
+        A, B, C, D, _ = plant.matrices([inp], [output])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            zeros = np.asarray(control.ss(A, B, C, D).zeros(), complex)
+        poles = np.linalg.eigvals(A)
+        s = 2j * np.pi * np.asarray(f, float)
+        phase = (np.sum(np.angle(s[:, None] - zeros[None, :]), axis=1)
+                 - np.sum(np.angle(s[:, None] - poles[None, :]), axis=1))
+        phase += wrapped[0] - phase[0]
+        mismatch = np.abs(np.angle(np.exp(1j * (phase - wrapped))))
+        if not (np.all(np.isfinite(phase)) and mismatch.max() < np.radians(0.5)):
+            raise ArithmeticError
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError, ImportError):
+        phase = np.unwrap(wrapped)
+    phase = np.degrees(phase)
+    return phase - 360.0 * np.round(phase[0] / 360.0)
 
 
 def plot_sigma(plants, out="sigma.png", f_range=(0.05, 30.0), n=2500):
@@ -395,3 +445,111 @@ def plot_dwell(result, out="dwell.png"):
     axes[1].set_xlabel("time (s)")
     fig.tight_layout()
     return _save(plt, fig, out, 120)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# MAC between two sets of modes
+# --------------------------------------------------------------------------------------------------------------
+def _station_rows(structure):
+    """(8, ndof) rows of the accelerometer axes (the DOFs a test of the CEM measures)."""
+    definition = structure.definition
+    rows = np.zeros((len(definition.accelerometers), structure.ndof))
+    for k, st in enumerate(definition.accelerometers):
+        rows[k, structure.node_dofs(st.node)] = np.asarray(st.direction, float)
+    return rows
+
+
+def model_mac(structure_a, phi_a, structure_b, phi_b, dofs="all"):
+    """MAC matrix (rows: modes of A, columns: modes of B) between two models' mode shapes.
+
+    Parameters
+    ----------
+    structure_a, structure_b : StructuralModel
+        The same structure (e.g. undamped vs damped modes) or two models sharing node and payload names.
+    phi_a, phi_b : ndarray, shape (ndof, n)
+        Mode shapes on every DOF of each model.
+    dofs : {"all", "stations"}
+        ``all``: the translations of the common nodes and the DOFs of the common payloads, weighted by A's mass
+        matrix there; ``stations``: the accelerometer axes of A (unweighted), the few DOFs a test measures.
+
+    Returns
+    -------
+    ndarray, shape (n_a, n_b)
+    """
+    from cemsim.errors import CemsimError
+    from cemsim.modal import mac
+
+    da, db = structure_a.definition, structure_b.definition
+    if dofs == "stations":
+        if not da.accelerometers:
+            raise CemsimError(f"{da.name}: no accelerometers for a station MAC")
+        rows_b = np.zeros((len(da.accelerometers), structure_b.ndof))
+        for k, st in enumerate(da.accelerometers):
+            node = da.aliases.get(st.node, st.node)
+            if db.aliases.get(node, node) not in db.node_names:
+                raise CemsimError(f"{db.name} has no node {node!r} (accelerometer {st.index} of {da.name})")
+            rows_b[k, structure_b.node_dofs(db.aliases.get(node, node))] = np.asarray(st.direction, float)
+        return mac(_station_rows(structure_a) @ phi_a, rows_b @ phi_b)
+    if dofs != "all":
+        raise CemsimError(f"dofs must be 'all' or 'stations', not {dofs!r}")
+    common = [n for n in da.node_names if n in set(db.node_names)]
+    if len(common) < 2:
+        raise CemsimError(f"{da.name} and {db.name} share {len(common)} node names: no MAC between them")
+    ia = np.concatenate([structure_a.node_dofs(n) for n in common])
+    ib = np.concatenate([structure_b.node_dofs(n) for n in common])
+    shared = [p.name for p in da.payloads if p.name in {q.name for q in db.payloads}]
+    if shared:
+        ia = np.concatenate([ia] + [structure_a.payload_dofs(n) for n in shared])
+        ib = np.concatenate([ib] + [structure_b.payload_dofs(n) for n in shared])
+    weight = structure_a.M.tocsr()[ia][:, ia]
+    return mac(np.asarray(phi_a)[ia], np.asarray(phi_b)[ib], weight)
+
+
+def plot_mac(matrix, out="mac.png", row_labels=None, col_labels=None, title="MAC", row_title="modes A",
+             col_title="modes B", annotate_from=0.1):
+    """A MAC matrix as a heat map (0 white, 1 dark), each cell >= ``annotate_from`` printed with two digits, the
+    best match of each row outlined.
+
+    Parameters
+    ----------
+    matrix : ndarray, shape (n_a, n_b)
+    out : str or path
+    row_labels, col_labels : sequence of str, optional
+        Mode labels (e.g. "7  1.706 Hz  first torsion").
+    title, row_title, col_title : str
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Rectangle
+
+    m = np.asarray(matrix, float)
+    n_a, n_b = m.shape
+    size = 5.0 + 0.22 * max(n_a, n_b)
+    fig, ax = plt.subplots(figsize=(size + 3.2, size + 1.2))
+    image = ax.imshow(m, cmap="Blues", vmin=0.0, vmax=1.0, origin="upper", interpolation="nearest")
+    font = max(4.5, min(8.0, 200.0 / max(n_a, n_b)))
+    for i in range(n_a):
+        for j in range(n_b):
+            if m[i, j] >= annotate_from:
+                ax.text(j, i, f"{m[i, j]:.2f}"[1:] if m[i, j] < 0.995 else "1", ha="center", va="center",
+                        fontsize=font, color="white" if m[i, j] > 0.6 else "black")
+        j = int(np.argmax(m[i]))
+        ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="C3", lw=1.0))
+    ax.set_xticks(range(n_b))
+    ax.set_yticks(range(n_a))
+    ax.set_xticklabels(col_labels if col_labels is not None else range(1, n_b + 1), rotation=90, fontsize=font + 0.5)
+    ax.set_yticklabels(row_labels if row_labels is not None else range(1, n_a + 1), fontsize=font + 0.5)
+    ax.set_xlabel(col_title)
+    ax.set_ylabel(row_title)
+    ax.set_title(title, fontsize=10)
+    ax.set_xticks(np.arange(-0.5, n_b, 1), minor=True)
+    ax.set_yticks(np.arange(-0.5, n_a, 1), minor=True)
+    ax.grid(which="minor", color="0.85", lw=0.4)
+    ax.tick_params(which="minor", length=0)
+    bar = fig.colorbar(image, ax=ax, fraction=0.035, pad=0.02)
+    bar.set_label("MAC")
+    fig.tight_layout()
+    return _save(plt, fig, out, dpi=130)
