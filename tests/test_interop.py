@@ -158,6 +158,9 @@ def test_bdf_card_outside_the_subset_is_refused_by_name_and_number(tmp_path, cap
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1
     assert "user.bdf" in err and "CBAR 17" in err and "line 4" in err
+    deck.write_text("$cemsim units {\"length\": \"m\", \"force\": \"N\"}\nGRID    1               abc     0.      0.\n")
+    code, out, err = run_cli(["modes", "--model", str(deck)], capsys)
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "GRID" in err
 
 
 def test_bdf_user_deck_tip_mass_on_a_rod(tmp_path):

@@ -334,8 +334,12 @@ def _read_deck(path, text):
 
     deck = BDF(debug=None, log=SimpleLogger(level="critical"))
     punch = re.search(r"^\s*BEGIN\s+BULK", text, re.IGNORECASE | re.MULTILINE) is None
+    import contextlib
+    import io
+
     try:
-        deck.read_bdf(str(path), xref=False, punch=punch, read_includes=False)
+        with contextlib.redirect_stdout(io.StringIO()):  # pyNastran prints "problem adding ..." on a bad card
+            deck.read_bdf(str(path), xref=False, punch=punch, read_includes=False)
     except Exception as exc:  # pyNastran raises many kinds (SyntaxError, RuntimeError, KeyError, ...) on bad decks
         reason = " ".join(str(exc).split())[:300]
         raise ModelFileError(path, None, f"not readable as NASTRAN bulk data (pyNastran: {type(exc).__name__}: "
