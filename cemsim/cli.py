@@ -171,6 +171,12 @@ def _build_parser():
                         "ADF model (struts as Prony/ADF elements in modal coordinates, measured properties; with "
                         "--ids: Table 2.1's inherent damping on top)")
     p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--save", default=None, metavar="FILE.npz|FILE.mat",
+                   help="write the continuous and 350 Hz ZOH matrices (A B C D, Ad Bd Cd Dd, Ts), signal names and "
+                        "units (.npz numpy, .mat MATLAB)")
+    p.add_argument("--units", choices=["report", "si"], default="report",
+                   help="output units of --save: report (default; in/s^2, in/s, arc-sec: a cemsim controller's "
+                        "inputs, connectable by name) or si (m/s^2, m/s, rad; names suffixed _si)")
 
     p = sub.add_parser("openloop", help="predicted open-loop RMS LOS for random thruster disturbances (Table 3.1)")
     _add_model(p)
@@ -223,6 +229,9 @@ def _build_parser():
     p.add_argument("--delay", choices=["sample", "pade"], default="sample",
                    help="computational delay: an exact one-sample delay (default) or the analysis' Pade filter")
     p.add_argument("--plot", default=None, metavar="FILE", help="dwell: write the LOS histories to this image")
+    p.add_argument("--uff", default=None, metavar="FILE.uff",
+                   help="write the test's records to a universal file (SI, dataset 58 with units): random, dwell and "
+                        "decay: time histories; frf: the H1 FRFs thrusters -> accelerometers")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("whatif", help="damper what-if studies: added damping and open-loop LOS per case "
@@ -282,10 +291,27 @@ def _build_parser():
     p.add_argument("--magnification", type=_positive_float, default=None, metavar="X",
                    help="factor on the truss displacements drawn (default: peak 5 %% of the model length)")
 
-    p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values")
-    p.add_argument("what", choices=["model", "frf", "sigma"],
-                   help="model: 3D wireframe; frf: Bode plots of output/input pairs; sigma: singular values of "
-                        "thrusters -> LOS and thrusters -> accelerometers")
+    p = sub.add_parser("export", help="write a model for other tools: NASTRAN bulk data (.bdf) or a universal file "
+                                      "(.uff: nodes, trace lines, mode shapes)")
+    p.add_argument("what", choices=["bdf", "uff"],
+                   help="bdf: GRID, CROD/PROD/MAT1, CONM2, RBE2 + CELAS2, GRAV/LOAD, with $cemsim comments for what "
+                        "bulk data cannot hold (read back by --model FILE.bdf); uff: datasets 164, 2411, 82, 55")
+    _add_model(p)
+    p.add_argument("--out", required=True, metavar="FILE", help="the file to write (.bdf/.dat/.nas, or .uff/.unv)")
+    p.add_argument("--rigid", choices=["springs", "rbe2"], default=None,
+                   help="bdf: payload attachments as cemsim's penalty springs (RBE2 to attachment points + CELAS2, "
+                        "default: the same model) or RBE2 on the truss nodes (rigid; the attachment flexibility is "
+                        "lost)")
+    p.add_argument("--modes", default=None, metavar="N,N,...", help="uff: mode numbers (default: all below --fmax)")
+    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
+                   help="uff: modes solved up to this frequency (Hz; default 30)")
+
+    p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values, "
+                                    "MAC matrices")
+    p.add_argument("what", choices=["model", "frf", "sigma", "mac"],
+                   help="model: 3/4 view, side elevation and plan; frf: Bode plots of output/input pairs (unwrapped "
+                        "phase, the report's identified frequencies marked); sigma: singular values of thrusters -> "
+                        "LOS and thrusters -> accelerometers; mac: MAC matrix of two sets of modes (--versus)")
     _add_model(p)
     p.add_argument("--out", default=None, metavar="FILE", help="output image (default: WHAT.png)")
     p.add_argument("--damped", default=None, metavar="LAYOUT",
@@ -294,7 +320,14 @@ def _build_parser():
     p.add_argument("--pairs", default=None, metavar="OUT:IN,...",
                    help="frf: output:input pairs, e.g. accel_3:thruster_3,oss1_x:thruster_1")
     p.add_argument("--fmin", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: lowest Hz (0.05)")
-    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: highest Hz (30)")
+    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
+                   help="frf/sigma: highest Hz (30); mac: modes up to this frequency (12)")
+    p.add_argument("--versus", default=None, metavar="damped|self|MODEL",
+                   help="mac: the second set of modes: damped (the banded MSE modes of --damped, default phase2_60), "
+                        "self (AutoMAC) or another model file (.toml or .bdf, sharing node names)")
+    p.add_argument("--dofs", choices=["all", "stations"], default=None,
+                   help="mac: all common DOFs, mass-weighted (default), or the 8 accelerometer axes (what a test "
+                        "sees: with --versus self, which modes the sensors cannot tell apart)")
 
     # stations (issue 15): the station options of a model and, with --evaluate, the station study
     p = sub.add_parser("stations", help="the thruster/accelerometer station options the model declares and, with "
@@ -447,6 +480,12 @@ def _plot(args):
 
     out = args.out or f"{args.what}.png"
     check_image_path(out)  # before the (slow) model
+    if args.what != "mac":
+        given = [o for o, v in (("--versus", args.versus), ("--dofs", args.dofs)) if v is not None]
+        if given:
+            raise CemsimError(f"{', '.join(given)}: for 'plot mac', not 'plot {args.what}'")
+    if args.what == "mac":
+        return _plot_mac(args, out)
     if args.what == "model":
         given = [o for o, v in (("--damped", args.damped), ("--ids", args.ids or None), ("--pairs", args.pairs),
                                 ("--fmin", args.fmin), ("--fmax", args.fmax)) if v is not None]
@@ -466,24 +505,104 @@ def _plot(args):
     pairs = _pairs(args.pairs) if args.pairs is not None else None
     from cemsim.modal import solve_modes
     from cemsim.plant import damped_plant, plant_from_modes
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
     from cemsim.viz.plots import DEFAULT_PAIRS, plot_frf, plot_sigma
 
+    steps = Steps(f"plot {args.what}", ["model", "modes", "plants", "drawing"])
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
     plants = {"undamped" + (" (Table 2.1 ID)" if args.ids else ""): plant_from_modes(modes, identified=args.ids)}
     if args.damped is not None:
         plants[f"damped {args.damped}" + (" (Table 2.3 ID)" if args.ids else "")] = damped_plant(
             structure, args.damped, identified=args.ids, undamped_modes=modes)
+    steps.advance()
     if pairs:
         first = next(iter(plants.values()))
         first.output_index([o for o, _ in pairs])  # unknown names: a SignalError naming them
         first.input_index([i for _, i in pairs])
     if args.what == "frf":
-        path = plot_frf(plants, out, pairs or DEFAULT_PAIRS, (args.fmin, args.fmax))
+        from cemsim.plant import TABLE_2_1_IDENTIFIED, TABLE_2_3_IDENTIFIED
+
+        reference = {"report Table 2.1 ID (undamped test)": [v[2] for v in TABLE_2_1_IDENTIFIED.values()]}
+        if args.damped is not None:
+            reference["report Table 2.3 ID (damped test)"] = [v[0] for v in TABLE_2_3_IDENTIFIED.values()]
+        path = plot_frf(plants, out, pairs or DEFAULT_PAIRS, (args.fmin, args.fmax), reference_hz=reference)
     else:
         path = plot_sigma(plants, out, (args.fmin, args.fmax))
+    steps.advance()
     print(f"wrote {path}")
+    return 0
+
+
+def _short(text, width=40):
+    """``text`` cut at a word boundary to at most ``width`` characters (an ellipsis marks the cut)."""
+    if len(text) <= width:
+        return text
+    return text[:width - 1].rsplit(" ", 1)[0] + "\u2026"
+
+
+def _plot_mac(args, out):
+    """``cemsim plot mac``: the modes of --model against --versus (damped, self or a model file)."""
+    import numpy as np
+
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure
+    from cemsim.viz.plots import model_mac, plot_mac
+
+    given = [o for o, v in (("--ids", args.ids or None), ("--pairs", args.pairs), ("--fmin", args.fmin))
+             if v is not None]
+    if given:
+        raise CemsimError(f"{', '.join(given)}: not for 'plot mac'")
+    versus = args.versus or "damped"
+    if args.damped is not None and versus != "damped":
+        raise CemsimError("--damped names the layout of --versus damped")
+    fmax = 12.0 if args.fmax is None else args.fmax
+    dofs = args.dofs or "all"
+    structure = build_structure(args.model, cross_check=False)
+    modes = solve_modes(structure, fmax=fmax)
+    names = modes.describe()
+    rows = [f"{k + 1}  {f:.3f} Hz  {_short(names[k])}" for k, f in enumerate(modes.freq_hz)]
+    if versus == "damped":
+        from cemsim.plant.build import damped_modal_data, track_modes
+
+        layout = args.damped or "phase2_60"
+        freq, zeta, phi = damped_modal_data(structure, layout)
+        keep = freq <= fmax
+        freq, zeta, phi = freq[keep], zeta[keep], phi[:, keep]
+        tracked = track_modes(structure, phi, modes)
+        cols = [f"{k + 1}  {f:.3f} Hz  {100 * z:.2f} %" + (f"  ({t + 1})" if t >= 0 else "")
+                for k, (f, z, t) in enumerate(zip(freq, zeta, tracked))]
+        other, title = structure, f"{structure.name}: undamped modes vs damped {layout} (banded MSE) modes"
+        col_title = f"damped {layout} modes (total damping; tracked undamped mode)"
+    elif versus == "self":
+        phi, cols, other = modes.phi, rows, structure
+        title = f"{structure.name}: AutoMAC of the modes below {fmax:g} Hz"
+        col_title = "modes"
+    else:
+        other = build_structure(versus, cross_check=False)
+        other_modes = solve_modes(other, fmax=fmax)
+        phi = other_modes.phi
+        other_names = other_modes.describe()
+        cols = [f"{k + 1}  {f:.3f} Hz  {_short(other_names[k])}" for k, f in enumerate(other_modes.freq_hz)]
+        title = f"{structure.name} ({structure.definition.source_path}) vs {other.definition.source_path}"
+        col_title = f"modes of {Path(versus).name}"
+    m = model_mac(structure, modes.phi, other, phi, dofs=dofs)
+    where = ("on the 8 accelerometer axes (unweighted)" if dofs == "stations"
+             else "mass-weighted, common DOFs")
+    path = plot_mac(m, out, rows, cols, f"{title}\nMAC {where}, modes below {fmax:g} Hz",
+                    f"{'undamped ' if versus == 'damped' else ''}modes of {structure.name}", col_title)
+    if versus == "self":
+        off = m - np.diag(np.diag(m))
+        i, j = np.unravel_index(int(np.argmax(off)), off.shape)
+        print(f"wrote {path}: {m.shape[0]} x {m.shape[1]} AutoMAC ({where}); largest off-diagonal {off[i, j]:.3f} "
+              f"(modes {i + 1} and {j + 1}), {int(np.sum(np.triu(off, 1) > 0.8))} pairs above 0.8")
+        return 0
+    best = m.max(axis=1)
+    print(f"wrote {path}: {m.shape[0]} x {m.shape[1]} MAC ({where}); best match per mode: median "
+          f"{np.median(best):.3f}, lowest {best.min():.3f} (mode {int(np.argmin(best)) + 1})")
     return 0
 
 
@@ -502,7 +621,8 @@ def _mse(args):
     from cemsim.damping.study import mse_study
 
     study = mse_study(model=args.model, layout=args.layout, properties=args.properties,
-                      temperature_F=args.temperature, exact=not args.no_exact, groups=_mse_modes(args))
+                      temperature_F=args.temperature, exact=not args.no_exact, groups=_mse_modes(args),
+                      progress=not args.json)
     if args.json:
         print(json.dumps(study, indent=2))
         return 0
@@ -534,10 +654,12 @@ def _crosscheck(args):
     from cemsim.structure import build_structure
 
     structure = build_structure(args.model)
-    results = {"undamped": frequency_crosscheck(structure)}
+    show = not args.json
+    results = {"undamped": frequency_crosscheck(structure, progress=show)}
     if args.damped.lower() != "none":
-        results["damped"] = frequency_crosscheck(structure, layout=args.damped)
-        results["damped_real_modes_mse"] = frequency_crosscheck(structure, layout=args.damped, complex_modes=False)
+        results["damped"] = frequency_crosscheck(structure, layout=args.damped, progress=show)
+        results["damped_real_modes_mse"] = frequency_crosscheck(structure, layout=args.damped, complex_modes=False,
+                                                                progress=show)
     adf = None
     if args.damped.lower() != "none" and not args.no_adf:  # the damped full model with ADF struts (issue 14)
         from cemsim.crosscheck import damped_full_crosscheck
@@ -587,6 +709,14 @@ def _plant(args):
     from cemsim.plant import damped_plant, plant_from_modes
     from cemsim.structure import build_structure
 
+    if args.save:
+        from cemsim.plant.saved import PLANT_FORMATS
+
+        if Path(args.save).suffix not in PLANT_FORMATS:
+            raise CemsimError(f"--save writes the plant as .npz or .mat, not {args.save}")
+        check_writable(args.save)
+    elif args.units != "report":
+        raise CemsimError("--units sets the units of the matrices --save writes: give --save FILE")
     structure = build_structure(args.model)
     if args.damped is not None and args.form == "adf":
         plant = damped_plant(structure, args.damped, inherent=args.ids, form="adf")
@@ -595,6 +725,11 @@ def _plant(args):
     else:
         plant = plant_from_modes(solve_modes(structure), identified=args.ids)
     summary = plant.summary()
+    if args.save:
+        from cemsim.plant.saved import save_plant
+
+        save_plant(plant, args.save, units=args.units)
+        summary["saved"] = {"path": str(args.save), "units": plant.signal_units(args.units)}
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -603,7 +738,8 @@ def _plant(args):
           f"({min(summary['freq_hz']):.3f}-{max(summary['freq_hz']):.2f} Hz), sample rate "
           f"{summary['sample_rate_hz']:g} Hz")
     print(f"  inputs:  {', '.join(summary['inputs'])} (V)")
-    print(f"  outputs: {', '.join(summary['outputs'])} (SI: m/s^2, rad)")
+    print(f"  outputs: {', '.join(summary['outputs'])} (SI inside; to_statespace() and --save export in/s^2, "
+          "in/s, arc-sec by default)")
     print(f"  thruster dynamics eq. 2.8, Bessel 100 Hz filter, 1-sample Pade delay: "
           f"{'yes' if summary['dynamics'] else 'no'}")
     if summary["overrides"]:
@@ -613,6 +749,10 @@ def _plant(args):
             rep = "-" if o["report_mode"] is None else o["report_mode"]
             print(f"  {o['mode']:>4} {rep:>6} {o['freq_hz_from']:8.4f} {o['freq_hz']:8.4f} "
                   f"{o['damping_pct_from']:11.3f} {o['damping_pct']:7.3f}  {o['description']}")
+    if args.save:
+        print(f"wrote {args.save}: A B C D (continuous), Ad Bd Cd Dd (ZOH, Ts = {plant.sample_period:.6g} s), "
+              f"signal names and units ({args.units}: outputs in "
+              f"{', '.join(sorted(set(plant.signal_units(args.units)[o] for o in plant.outputs)))})")
     return 0
 
 
@@ -691,8 +831,14 @@ def _design(args):
             raise CemsimError(f"--save writes the controller as .npz (simulate and record read it): give a .npz "
                               f"path, not {args.save}")
         check_writable(args.save)
+    from cemsim.progress import Steps
+
+    steps = Steps("design", ["model", "modes", "synthesis", "evaluation"],
+                  enabled=not (args.json or args.auto_tune))  # --auto-tune has its own bar
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
     extra, text = {}, []
     if args.auto_tune:
         from cemsim.control.tune import auto_tune
@@ -708,6 +854,7 @@ def _design(args):
 
         design = design_lvf_spec(args.controller, modes, command_var_limit_v2=args.var_limit)
         controller = lvf_controller(design.spec)
+        steps.advance()
         if args.save_spec:
             try:
                 Path(args.save_spec).write_text(lvf_spec_toml(design.spec), encoding="utf-8")
@@ -716,9 +863,12 @@ def _design(args):
         extra["lvf_design"] = design.as_dict()
         text.append(design.summary())
         result = evaluate_controller(controller, structure, modes=modes)
+        steps.advance()
     else:
         controller = build_controller(args.controller, modes, tuned=args.tuned)
+        steps.advance()
         result = evaluate_controller(controller, structure, modes=modes)
+        steps.advance()
         if args.tuned:
             spec = tuned_spec
             model = structure.definition.name
@@ -728,6 +878,7 @@ def _design(args):
                         + f" ({spec.tuned_source})"
                         + ("" if model == spec.tuned_model else
                            f"\nNOTE: they were tuned on {spec.tuned_model}, this run uses the model {model}"))
+    steps.close()
     if args.save:
         from cemsim.control.saved import save_controller
 
@@ -757,15 +908,23 @@ def _loop_setup(args):
     from cemsim.control.saved import controller_from
     from cemsim.modal import solve_modes
     from cemsim.openloop import open_loop_rms
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
 
     controller = controller_from(args.controller, modes=None)
+    steps = Steps(args.command, ["model", "modes", "controller", "plant", "disturbance"],
+                  enabled=not getattr(args, "json", False))
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
     if controller is None:
         controller = controller_from(args.controller, modes=modes)
+    steps.advance()
     plant = evaluation_plant(modes, controller.plant, controller.layout, controller.sample_rate_hz)
+    steps.advance()
     intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
+    steps.advance()
     return structure, modes, controller, plant, intensity
 
 
@@ -782,14 +941,22 @@ def _simulate(args):
         check_image_path(args.plot)
     if args.gain != 1.0 and args.test in ("dwell", "cpot"):
         raise CemsimError(f"--gain does not apply to --test {args.test} (dwell closes the loop at gain 1; cpot scans)")
+    if args.uff:
+        from cemsim.exchange.uff import check_uff_path
+
+        if args.test == "cpot":
+            raise CemsimError("--uff writes the records of --test random, dwell, decay or frf; cpot keeps none")
+        check_uff_path(args.uff)
     structure, modes, controller, plant, intensity = _loop_setup(args)
     first3 = sorted(report_mode_frequencies(plant, (7, 8, 9)))
     ref = REPORT.get(controller.name.replace("_", "-").split(" ")[0], {})
     dur = args.duration
     if args.test == "random":
         r = random_test(plant, controller, intensity, duration_s=dur or 120.0, gain=args.gain, delay=args.delay,
-                        seed=args.seed)
+                        seed=args.seed, keep_history=bool(args.uff))
         out = r.as_dict()
+        if args.uff:
+            out["uff"] = str(_simulate_uff(args, structure, r))
         out["report"] = {"measured_closed_loop": ref.get("measured_closed_loop"),
                          "measured_volts": ref.get("measured_volts")}
         if args.json:
@@ -807,10 +974,15 @@ def _simulate(args):
         mv = ref.get("measured_volts") or [float("nan")] * 8
         for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):
             print(f"{'u' + str(j + 1) + ' (V)':<10} {v:10.4f} {p:11.4f} {v / p:8.3f} {mv[j]:13.4f}")
+        if args.uff:
+            print(f"wrote {out['uff']}: time histories (UFF 58, SI) of the LOS, commands, disturbances and "
+                  "accelerometers")
         return 0
     if args.test == "dwell":
         r = dwell_test(plant, controller, first3, duration_s=dur or 20.0, delay=args.delay)
         out = r.as_dict()
+        if args.uff:
+            out["uff"] = str(_simulate_uff(args, structure, r))
         if args.plot:
             from cemsim.viz.plots import plot_dwell
 
@@ -826,6 +998,8 @@ def _simulate(args):
             print(f"{k:<8} {r.rms_open_arcsec[k]:20.2f} {a:14.2f} {b:12.2f} {a / b:7.3f}")
         if args.plot:
             print(f"wrote {out['plot']}")
+        if args.uff:
+            print(f"wrote {out['uff']}: time histories (UFF 58, SI) of the LOS and commands")
         return 0
     if args.test in ("decay", "frf"):
         if args.test == "decay":
@@ -838,6 +1012,8 @@ def _simulate(args):
             title = (f"Closed-loop FRF test of {controller.name}: {r.duration_s:g} s random record, H1 FRF "
                      f"thrusters -> accelerometers, ERA (order {r.order}) on 0-12.5 Hz")
         out = r.as_dict()
+        if args.uff:
+            out["uff"] = str(_simulate_uff(args, structure, r))
         table = ref.get("closed_loop_damping_pct") or {}
         for row in out["modes"]:
             row["report_table_3_7_pct"] = table.get(str(row["report_mode"]))
@@ -850,6 +1026,9 @@ def _simulate(args):
             rep = row["report_table_3_7_pct"]
             print(f"{row['report_mode']:>4} {row['model_hz']:9.3f} {row['model_zeta_pct']:8.2f} {row['era_hz']:8.3f} "
                   f"{row['era_zeta_pct']:7.2f} {'-' if rep is None else f'{rep:.1f}':>9}")
+        if args.uff:
+            print(f"wrote {out['uff']}: " + ("the free decays (UFF 58 time histories, SI)" if args.test == "decay"
+                                            else "the H1 FRFs thrusters -> accelerometers (UFF 58, (m/s^2)/V)"))
         return 0
     r = cpot_test(plant, controller, intensity, duration_s=dur or 40.0, delay=args.delay, seed=args.seed)
     out = r.as_dict()
@@ -1096,11 +1275,83 @@ def _stations(args):
     return 0
 
 
+def _export(args):
+    out = Path(args.out)
+    if args.what == "bdf":
+        from cemsim.structure.nastran import BDF_SUFFIXES, write_bdf
+
+        if args.modes is not None or args.fmax is not None:
+            raise CemsimError("--modes/--fmax are for 'export uff'")
+        if out.suffix.lower() not in BDF_SUFFIXES:
+            raise CemsimError(f"--out: a NASTRAN deck is written as {', '.join(BDF_SUFFIXES)}, not {args.out}")
+        check_writable(out)
+        from cemsim.structure import load_model
+
+        info = write_bdf(load_model(args.model), out, rigid=args.rigid or "springs")
+        cards = ", ".join(f"{k} {v}" for k, v in info["cards"].items())
+        print(f"wrote {out}: {cards}; payloads: "
+              + ("RBE2 to attachment points + CELAS2 penalty springs (cemsim's model)" if info["rigid"] == "springs"
+                 else "RBE2 on the truss nodes (rigid attachments)"))
+        return 0
+    from cemsim.exchange.uff import check_uff_path, write_model_uff
+
+    if args.rigid is not None:
+        raise CemsimError("--rigid is for 'export bdf'")
+    check_uff_path(out)
+    numbers = None if args.modes is None else _mode_list(args.modes)
+    from cemsim.modal import solve_modes
+    from cemsim.structure import build_structure
+
+    structure = build_structure(args.model, cross_check=False)
+    modes = solve_modes(structure, fmax=args.fmax or 30.0)
+    if numbers is not None and max(numbers) > len(modes.freq_hz):
+        raise CemsimError(f"--modes: mode {max(numbers)} does not exist below {args.fmax or 30.0:g} Hz (the modes are "
+                          f"1..{len(modes.freq_hz)})")
+    write_model_uff(structure, modes, out, numbers)
+    n = len(modes.freq_hz) if numbers is None else len(numbers)
+    print(f"wrote {out}: units (164, SI), {len(structure.definition.node_names) + len(structure.definition.payloads)} "
+          f"nodes (2411), trace lines (82), {n} mode shapes (55, mass-normalized, m per sqrt(kg))")
+    return 0
+
+
+def _simulate_uff(args, structure, r):
+    """Write a time-domain test's records to ``args.uff`` (SI)."""
+    import numpy as np
+
+    from cemsim.exchange.uff import plant_channel, write_test_uff
+
+    arcsec = math.pi / 180 / 3600
+    if args.test == "random":
+        h = r.history
+        names = list(h["los_names"])
+        channels = ([plant_channel(structure, n) for n in names] + [plant_channel(structure, n) for n in h["u_names"]]
+                    + [plant_channel(structure, f"d_{j + 1}") for j in range(h["d"].shape[1])]
+                    + [plant_channel(structure, n) for n in h["meas_names"]])
+        meas_si = h["meas"] * np.array([IN if n.startswith(("accel_", "vel_")) else 1.0 for n in h["meas_names"]])
+        records = np.hstack([h["los"] * arcsec, h["u"], h["d"], meas_si])
+        return write_test_uff(args.uff, structure, t=h["t"], records=records, channels=channels,
+                              description=f"random test of {r.controller}, seed {r.seed}")
+    if args.test == "dwell":
+        los = [plant_channel(structure, n) for n in ("oss1_x", "oss1_y", "oss2_x", "oss2_y", "oss4_x", "oss4_y")]
+        u = [plant_channel(structure, f"u_{j + 1}") for j in range(r.u.shape[1])]
+        return write_test_uff(args.uff, structure, t=r.t, records=np.hstack([r.los * arcsec, r.u]), channels=los + u,
+                              description=f"dwell test of {r.controller}")
+    if args.test == "decay":
+        channels = [plant_channel(structure, n) for n in r.outputs]
+        scale = np.array([IN if n.startswith(("accel_", "vel_")) else 1.0 for n in r.outputs])  # LOS: rad
+        return write_test_uff(args.uff, structure, t=r.t, records=r.response * scale, channels=channels,
+                              description=f"free decay of {r.controller}")
+    outputs = [plant_channel(structure, f"accel_{j + 1}") for j in range(r.frf.shape[1])]
+    inputs = [plant_channel(structure, f"d_{j + 1}") for j in range(r.frf.shape[2])]
+    return write_test_uff(args.uff, structure, f_hz=r.f_hz, frf=r.frf * IN, outputs=outputs, inputs=inputs,
+                          description=f"closed-loop H1 FRF of {r.controller}, d -> accelerometers")
+
+
 _COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate, "whatif": _whatif,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
              "dampers": _dampers, "plot": _plot, "view": _view, "record": _record,
-             "sensitivity": _sensitivity}
+             "sensitivity": _sensitivity, "export": _export}
 _COMMANDS["stations"] = _stations
 
 
