@@ -165,7 +165,7 @@ def test_cli_json_and_errors(capsys, tmp_path):
 
 
 def test_dask_cluster_gives_the_serial_results(study):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a dependency of cemsim (pyproject.toml): missing is a failure, not a skip
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             distributed.Client(cl) as client:
         remote = parameter_sensitivity(parameters=["gimbal_mass"], step=0.05, client=client, progress=False)

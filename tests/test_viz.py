@@ -11,13 +11,10 @@ import subprocess
 
 import numpy as np
 import pytest
+import trimesh  # trimesh, meshcat and mcap are dependencies of cemsim: missing is a failure, not a skip
 from conftest import FREE_TRUSS_TOML, run_cli
 
-trimesh = pytest.importorskip("trimesh")
-pytest.importorskip("meshcat")
-pytest.importorskip("mcap")
-
-from cemsim.viz import recording, scene  # noqa: E402
+from cemsim.viz import recording, scene
 
 IN = 0.0254
 ARCSEC = math.pi / 180.0 / 3600.0

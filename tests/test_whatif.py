@@ -56,7 +56,7 @@ def test_design_properties_at_70F_agree_with_the_mse_study(cem_structure, cem_mo
 
 
 def test_dask_cluster_gives_the_serial_results(cem_structure, cem_modes, loss_study):
-    distributed = pytest.importorskip("distributed")
+    import distributed  # a dependency of cemsim (pyproject.toml): missing is a failure, not a skip
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             distributed.Client(cl) as client:
         remote = sweep(cem_structure, loss_factor_cases((1.0, 2.0)), modes=cem_modes, client=client, progress=False)

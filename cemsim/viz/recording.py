@@ -1,6 +1,6 @@
 """MCAP recordings of time-domain runs, for replay in Foxglove (or any MCAP reader).
 
-A leaf module: nothing in the pipeline imports it; ``mcap`` (the ``logging`` extra) is imported where it is used.
+A leaf module: nothing in the pipeline imports it; ``mcap`` (a dependency of cemsim) is imported where it is used.
 
 Channels (JSON messages, jsonschema schemas; log time = simulation time from 0, ns):
 
@@ -62,7 +62,8 @@ def _mcap():
     except ImportError as exc:
         from cemsim.errors import CemsimError
 
-        raise CemsimError("MCAP recordings need mcap: pip install 'cemsim[logging]'") from exc
+        raise CemsimError(f"MCAP recordings need mcap, a dependency of cemsim ({exc}): reinstall cemsim with its "
+                          "dependencies (python -m pip install .)") from exc
     import mcap
 
     return mcap

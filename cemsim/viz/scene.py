@@ -1,7 +1,7 @@
 """3D pictures of a structural model: a trimesh mesh (GLB) and animated mode shapes in an offline meshcat page.
 
-A leaf module: nothing in the pipeline imports it. trimesh and meshcat (the ``viz`` extra) are imported where they
-are used, so the rest of cemsim never needs them.
+A leaf module: nothing in the pipeline imports it. trimesh and meshcat (dependencies of cemsim) are imported where
+they are used, so the rest of cemsim never loads them.
 
 - :func:`truss_mesh` / :func:`export_glb`: one merged triangle mesh of the model (struts as tubes from one
   template cylinder placed by numpy, nodes as small icosahedra, plates and gimbals as boxes), coloured by
@@ -73,7 +73,8 @@ def _trimesh():
     except ImportError as exc:
         from cemsim.errors import CemsimError
 
-        raise CemsimError("3D meshes need trimesh: pip install 'cemsim[viz]'") from exc
+        raise CemsimError(f"3D meshes need trimesh, a dependency of cemsim ({exc}): reinstall cemsim with its "
+                          "dependencies (python -m pip install .)") from exc
     return trimesh
 
 
@@ -86,7 +87,8 @@ def _meshcat():
     except ImportError as exc:
         from cemsim.errors import CemsimError
 
-        raise CemsimError("mode-shape pages need meshcat: pip install 'cemsim[viz]'") from exc
+        raise CemsimError(f"mode-shape pages need meshcat, a dependency of cemsim ({exc}): reinstall cemsim with "
+                          "its dependencies (python -m pip install .)") from exc
     return meshcat, umsgpack
 
 
