@@ -2,7 +2,8 @@
 
 Each capability of cemsim adds its tables here. The report is written as Markdown (``report.md``) with
 the raw numbers in ``results.json`` and pictures next to them; every table shows the report's value,
-ours and their ratio.
+ours and their ratio. ``index.html`` is the same report as one self-contained offline page, rendered from the
+same block lines (:mod:`cemsim.viz.report_page`): ratios coloured, pictures and the 3D mode page inside.
 """
 
 from __future__ import annotations
@@ -103,7 +104,7 @@ def _energy_section(modes, matches):
     picked = [by_report.get(k) for k in (10, 11, 20)]
     lines.append("Percent elastic strain energy; report = Table 4.7 (model P2090992), cemsim = the modes "
                  f"matched to report modes 10, 11, 20 (cemsim modes {', '.join(_fmt(p, 'd') for p in picked)}).")
-    lines += ["", "| group | report 10 | cemsim | report 11 | cemsim | report 20 | cemsim |",
+    lines += ["", "| group | report 10 (%) | cemsim (%) | report 11 (%) | cemsim (%) | report 20 (%) | cemsim (%) |",
               "|---|---|---|---|---|---|---|"]
     out = {}
     for group, ref in TABLE_4_7.items():
@@ -140,7 +141,8 @@ def _damping_section(structure):
              "the ratios are the fit's residuals, not an independent check (Phase 1 band 3 is the Table 4.4 fit "
              "point: 1.000). "
              "k in kip/in.", "",
-             "| type | band | ref Hz | design k | Table 4.10 k | ratio | design eta | Table 4.10 eta | ratio |",
+             "| type | band | ref Hz | design k (kip/in) | Table 4.10 k (kip/in) | ratio | design eta | "
+             "Table 4.10 eta | ratio |",
              "|---|---|---|---|---|---|---|---|---|"]
     design = compare_with_tables(70.0)
     for t, rows in design.items():
@@ -311,7 +313,8 @@ def _design_section(structure, modes, progress=None):
             f"{', '.join(failed) or 'none'} |")
     lines += ["", "Closed-loop RMS LOS (arc-sec) beside the report's predicted and measured values, and the ratio "
               "cemsim / report predicted:", "",
-              "| output | open loop | " + " | ".join(f"{n} ({t}): cemsim, pred., ratio, meas." for n, t in CONTROLLERS)
+              "| output (arc-sec) | open loop | " + " | ".join(f"{n} ({t}): cemsim, pred., ratio, meas."
+                                                           for n, t in CONTROLLERS)
               + " |", "|---|---|" + "---|" * len(CONTROLLERS)]
     for k in KEYS:
         cells = []
@@ -331,7 +334,8 @@ def _design_section(structure, modes, progress=None):
               "and is a looser comparison (e.g. HAC/PAS's poles of modes 7 and 8 sit at "
               + " and ".join(f"{results['hacpas-1.6.1.2'].closed_loop_frequency_hz.get(m, math.nan):.2f}"
                              for m in ("7", "8")) + " Hz).", "",
-              "| report mode | " + " | ".join(n for n, _ in CONTROLLERS) + " |", "|---|" + "---|" * len(CONTROLLERS)]
+              "| report mode | " + " | ".join(f"{n} (%)" for n, _ in CONTROLLERS) + " |",
+              "|---|" + "---|" * len(CONTROLLERS)]
     modes_listed = sorted({int(m) for r in results.values() for m in r.closed_loop_damping_pct}, key=int)
     for m in modes_listed:
         cells = []
@@ -349,7 +353,8 @@ def _design_section(structure, modes, progress=None):
         lines += ["", "What A1.4 leaves at the y LOS: the closed-loop variance by report mode (share x mean square; "
                   "`cemsim design` prints the shares of every controller). A1.4 damps modes 7-9 and leaves 10 and 20 "
                   "at their open-loop damping (Table 3.7), so what those two carry at a gimbal stays:", "",
-                  "| output | open loop | closed loop (report pred.) | from mode 8 | from modes 10 + 20 | other |",
+                  "| output (arc-sec) | open loop | closed loop (report pred.) | from mode 8 | from modes 10 + 20 | "
+                  "other |",
                   "|---|---|---|---|---|---|"]
         pred = (a14.report or {}).get("predicted_closed_loop") or {}
         for k in [k for k in KEYS if k.endswith("y")]:
@@ -500,8 +505,8 @@ def _time_domain_section(structure, modes, controllers, out, intensity):
               "15 % in frequency). CPOT: the loop gain raised by 0.1 with "
               "the random disturbance on until the response diverges, beside the eigenvalue limit of the same loop "
               "and the report's observed limit.", "",
-              "| controller | mode 7: ERA, model, report % | mode 8 | mode 9 | CPOT: time domain, eigenvalues, "
-              "report |", "|---|---|---|---|---|"]
+              "| controller | mode 7: ERA, model, report % | mode 8: ERA, model, report % | mode 9: ERA, model, "
+              "report % | CPOT gain: time domain, eigenvalues, report |", "|---|---|---|---|---|"]
     for name in TIME_DOMAIN_CONTROLLERS:
         k, plant = controllers[name], plants[name]
         # the sines sit at the plant's own first three elastic modes (Table 2.3's for the damped plant)
@@ -619,7 +624,7 @@ def _sensitivity_section(definition, out):
 
 
 def reproduce(out="reproduction", progress=True, model=None):
-    """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
+    """Run the reproduction and write ``report.md``, ``results.json``, ``index.html`` and pictures into ``out``.
 
     Returns
     -------
@@ -702,16 +707,18 @@ def reproduce(out="reproduction", progress=True, model=None):
                   "and damped (report Figs. 2.24-2.27, 4.21-4.25 style):", "", f"![sigma]({sigma})"]
     except Exception as exc:  # a picture must not stop the report
         lines += ["", f"(model picture not drawn: {exc})"]
+    viewer_page = None  # the 3D page index.html carries (issue 21)
     try:
         from cemsim.viz.scene import mode_shape_html
 
         page, _frames = mode_shape_html(structure, modes, [7, 8, 9, 10, 11, 20], out / "modes.html")
-        name = Path(page).name
+        name = viewer_page = Path(page).name
         lines += ["", f"The first six elastic modes animated in 3D (offline page, meshcat's viewer): [{name}]({name}) "
                   "(`cemsim view modes`); a recording of a random test for Foxglove: "
                   "`cemsim record h2-a1.4 --out a14.mcap`."]
     except ImportError as exc:
-        lines += ["", f"(3D mode page not written: {exc}; `python -m pip install \".[viz]\"` adds trimesh and meshcat)"]
+        lines += ["", f"(3D mode page not written: {exc}; trimesh and meshcat are dependencies of cemsim: reinstall "
+                  "it with them, `python -m pip install .`)"]
     except Exception as exc:  # a picture must not stop the report
         lines += ["", f"(3D mode page not written: {exc})"]
     elapsed = time.perf_counter() - start
@@ -727,8 +734,12 @@ def reproduce(out="reproduction", progress=True, model=None):
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
+    # the same block lines as one self-contained offline page: tables, pictures inline, the 3D page carried inside
+    from cemsim.viz.report_page import report_page_html
+
+    (out / "index.html").write_text(report_page_html(lines, out, viewer=viewer_page), encoding="utf-8")
     if progress:
         passed = sum(1 for m in matches if m.within_tolerance)
         print(f"cemsim reproduce: {len(modes)} modes below 30 Hz; {passed}/{len(matches)} Table 2.1 modes "
-              f"within tolerance; report written to {out / 'report.md'} ({elapsed:.1f} s)")
+              f"within tolerance; report written to {out / 'report.md'} and {out / 'index.html'} ({elapsed:.1f} s)")
     return results

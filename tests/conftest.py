@@ -8,6 +8,13 @@ change one key before it calls :func:`build`. Unless a builder says otherwise th
 from __future__ import annotations
 
 import copy
+import html
+import re
+import shutil
+import subprocess
+import tempfile
+from html.parser import HTMLParser
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -284,3 +291,131 @@ def free_truss():
 @pytest.fixture(scope="session")
 def free_truss_modes(free_truss):
     return solve_modes(free_truss, fmax=120.0)
+
+
+# ------------------------------------------------------------------------------------------------
+# Headless Chromium (Debian package 'chromium'; .ci/run installs it): pages as a reader's browser shows them
+# ------------------------------------------------------------------------------------------------
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="no chromium binary (Debian package 'chromium', which "
+                                                             ".ci/run installs): the page is not loaded in a browser")
+
+#: Injected first into a copy of a page: records errors (script errors, failed resources, rejected promises,
+#: console.error) and, after the load event (and after opening the embedded 3D viewer, if there is one), what
+#: rendered, as JSON in <pre id="probe">, which --dump-dom prints.
+PROBE_JS = r"""
+window.__probe = {errors: []};
+window.addEventListener('error', e => window.__probe.errors.push('error: ' +
+  (e.message || (e.target && (e.target.src || e.target.href)) || String(e))), true);
+window.addEventListener('unhandledrejection', e => window.__probe.errors.push('rejection: ' + e.reason));
+(function () {
+  const original = console.error.bind(console);
+  console.error = (...a) => { window.__probe.errors.push('console.error: ' + a.join(' ')); original(...a); };
+})();
+window.addEventListener('load', async () => {
+  const p = window.__probe;
+  const box = r => ({width: r.width, height: r.height});
+  p.tables = [...document.querySelectorAll('table')].map(t => ({rows: t.rows.length,
+    ...box(t.getBoundingClientRect())}));
+  p.images = [...document.images].map(i => ({complete: i.complete, natural_width: i.naturalWidth,
+    ...box(i.getBoundingClientRect())}));
+  p.sections = [...document.querySelectorAll('h2')].map(h => h.id);
+  p.toc = [...document.querySelectorAll('nav.toc a')].map(a => a.getAttribute('href'));
+  p.ratio_cells = document.querySelectorAll('.r0, .r1, .r2, .r3, .r4').length;
+  const viewer = document.querySelector('.viewer');
+  const button = viewer && viewer.querySelector('button');
+  if (button) {
+    button.click();
+    for (let k = 0; k < 400 && viewer.dataset.loaded !== 'yes'; k++) await new Promise(r => setTimeout(r, 25));
+    const frame = viewer.querySelector('iframe');
+    const doc = frame && frame.contentDocument;
+    p.viewer = {loaded: viewer.dataset.loaded === 'yes', status: viewer.querySelector('.status').textContent,
+                canvases: doc ? doc.querySelectorAll('canvas').length : 0,
+                title: doc ? doc.title : null, ...box(frame ? frame.getBoundingClientRect() : new DOMRect())};
+  }
+  const pre = document.createElement('pre');
+  pre.id = 'probe';
+  pre.textContent = JSON.stringify(p);
+  document.body.appendChild(pre);
+});
+"""
+
+
+def chromium(args, tmp_path, *, window="1280,900", budget_ms=5000, timeout=180):
+    """Run headless Chromium (flags of /work/shared/notes/viz-and-logging.md) with a fresh profile; the
+    CompletedProcess (text), with console messages of every frame on stderr (--enable-logging)."""
+    profile = Path(tempfile.mkdtemp(prefix="chromium-profile-", dir=tmp_path))
+    return subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+                           "--disable-quic", "--no-first-run", "--disable-background-networking",
+                           "--disable-component-update", "--disable-sync", "--disable-extensions",
+                           f"--user-data-dir={profile}", f"--window-size={window}",
+                           f"--virtual-time-budget={budget_ms}", "--enable-logging=stderr", "--v=0", *args],
+                          check=True, capture_output=True, text=True, timeout=timeout)
+
+
+#: Console lines that are the browser's, not the page's: software WebGL (swiftshader, headless without a GPU) notes
+#: its own performance ("GPU stall due to ReadPixels") when three.js reads back a frame.
+BROWSER_NOTES = re.compile(r'"\[\.WebGL-[0-9a-fx]+\]GL Driver Message \(OpenGL, Performance,')
+
+
+def console_messages(stderr):
+    """The page console messages Chromium logged (any level: its log does not tell them apart), without
+    :data:`BROWSER_NOTES`."""
+    return [line for line in stderr.splitlines() if ":CONSOLE" in line and not BROWSER_NOTES.search(line)]
+
+
+def probe_page(page, tmp_path, **options):
+    """Load a copy of ``page`` (written in ``tmp_path``) with :data:`PROBE_JS` injected first: (the probe's dict,
+    console messages)."""
+    import json
+
+    text = Path(page).read_text(encoding="utf-8")
+    assert "<head>" in text
+    copy = Path(tmp_path) / ("probe-" + Path(page).name)
+    copy.write_text(text.replace("<head>", f"<head><script>{PROBE_JS}</script>", 1), encoding="utf-8")
+    done = chromium(["--dump-dom", copy.as_uri()], tmp_path, **options)
+    found = re.search(r'<pre id="probe">(.*?)</pre>', done.stdout, re.S)
+    assert found, f"the probe did not run (no <pre id=probe> in the DOM); stderr: {done.stderr[-2000:]}"
+    return json.loads(html.unescape(found.group(1))), console_messages(done.stderr)
+
+
+class PageTables(HTMLParser):
+    """The page's tables as lists of rows of (cell text, classes), and its images' src."""
+
+    def __init__(self):
+        super().__init__()
+        self.tables, self.images, self._cell, self._classes = [], [], None, None
+
+    def handle_starttag(self, tag, attrs):
+        attrs = dict(attrs)
+        if tag == "table":
+            self.tables.append([])
+        elif tag == "tr":
+            self.tables[-1].append([])
+        elif tag in ("td", "th"):
+            self._cell, self._classes = [], set((attrs.get("class") or "").split())
+        elif tag == "span" and self._cell is not None:
+            self._classes |= set((attrs.get("class") or "").split())
+        elif tag == "img":
+            self.images.append(attrs.get("src", ""))
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.tables[-1][-1].append(("".join(self._cell).strip(), self._classes))
+            self._cell = None
+
+
+def markdown_table_rows(lines):
+    """Row counts of the pipe tables in the block lines (header and body rows, not the |---| row)."""
+    counts, run = [], 0
+    for line in "\n".join(lines).split("\n") + [""]:
+        if line.strip().startswith("|"):
+            run += 0 if set(line.strip()) <= set("|-: ") else 1
+        elif run:
+            counts.append(run)
+            run = 0
+    return counts

@@ -96,3 +96,56 @@ def test_plot_bad_arguments_exit_2(argv, message, tmp_path, capsys):
 def test_plot_bad_image_type_exit_2(tmp_path, capsys):
     assert main(["plot", "sigma", "--out", str(tmp_path / "x.foo")]) == 2
     assert "cannot write an image of type 'foo'" in capsys.readouterr().err
+
+
+def _page_against_the_markdown(folder):
+    """Issue 21: index.html holds report.md's sections, tables and pictures (inline) and carries the 3D page."""
+    import base64
+    import gzip
+    import html
+    import re
+
+    from conftest import PageTables, markdown_table_rows
+
+    report = (folder / "report.md").read_text(encoding="utf-8")
+    text = (folder / "index.html").read_text(encoding="utf-8")
+    lines = report.split("\n")
+    assert "not written" not in report and "not drawn" not in report
+    for name in ("report.md", "results.json", "index.html", "model.png", "sigma.png", "dwell.png", "sensitivity.png",
+                 "modes.html"):
+        assert (folder / name).stat().st_size > 10_000, name
+    assert not re.search(r"https?://", text) and not re.search(r"<script[^>]+src=|<link[^>]|url\(", text)
+    parsed = PageTables()
+    parsed.feed(text)
+    assert [len(t) for t in parsed.tables] == markdown_table_rows(lines)
+    pictures = re.findall(r"^!\[[^\]]*\]\(([^)]+)\)$", report, re.M)
+    assert set(pictures) == {"dwell.png", "sensitivity.png", "model.png", "sigma.png"}
+    assert [base64.b64decode(src.split(",", 1)[1]) for src in parsed.images] == [
+        (folder / p).read_bytes() for p in pictures]
+    headings = [line[3:] for line in lines if line.startswith("## ")]
+    toc = re.search(r'<nav class="toc">(.*?)</nav>', text, re.S).group(1)
+    assert [html.unescape(t) for t in re.findall(r'<a href="#[^"]+">(.*?)</a>', toc)] == headings + [
+        "Mode shapes in 3D"]
+    packed = re.search(r'id="viewer-data">([^<]+)</script>', text).group(1)
+    assert gzip.decompress(base64.b64decode(packed)) == (folder / "modes.html").read_bytes()
+    return lines
+
+
+def test_reproduce_writes_the_page_of_the_whole_report(reproduction):
+    lines = _page_against_the_markdown(reproduction)
+    assert sum(1 for line in lines if line.startswith("## ")) >= 13  # sections 1-12 and the pictures
+
+
+def test_the_page_of_the_whole_report_renders_in_chromium(reproduction, tmp_path):
+    from conftest import CHROMIUM, markdown_table_rows, probe_page
+
+    if CHROMIUM is None:
+        pytest.skip("no chromium binary (Debian package 'chromium', which .ci/run installs)")
+    lines = (reproduction / "report.md").read_text(encoding="utf-8").split("\n")
+    probe, console = probe_page(reproduction / "index.html", tmp_path, budget_ms=8000)
+    assert probe["errors"] == [] and console == [], (probe["errors"], console)
+    assert [t["rows"] for t in probe["tables"]] == markdown_table_rows(lines)
+    assert all(t["height"] > 0 and t["width"] > 0 for t in probe["tables"])
+    assert len(probe["images"]) == 4 and all(i["natural_width"] > 500 and i["width"] > 300 for i in probe["images"])
+    assert probe["toc"] == ["#" + s for s in probe["sections"]]
+    assert probe["viewer"]["loaded"] and probe["viewer"]["canvases"] >= 1, probe["viewer"]

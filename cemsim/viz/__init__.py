@@ -2,7 +2,8 @@
 
 - :mod:`cemsim.viz.plots`: matplotlib pictures (matplotlib imported lazily);
 - :mod:`cemsim.viz.scene`: 3D mesh (trimesh, GLB) and animated mode shapes in an offline meshcat page;
-- :mod:`cemsim.viz.recording`: MCAP recordings of time-domain runs for Foxglove (mcap).
+- :mod:`cemsim.viz.recording`: MCAP recordings of time-domain runs for Foxglove (mcap);
+- :mod:`cemsim.viz.report_page`: the reproduction report as one self-contained offline HTML page.
 
-trimesh and meshcat (extra ``viz``) and mcap (extra ``logging``) are imported only where they are used.
+trimesh, meshcat and mcap (dependencies of cemsim) are imported only where they are used.
 """
