@@ -86,7 +86,8 @@ def _dask_client(args):
             try:
                 from distributed import Client, LocalCluster
             except ImportError:
-                raise CemsimError("--workers/--scheduler need dask.distributed: pip install 'cemsim[scale]'") from None
+                raise CemsimError("--workers/--scheduler need dask.distributed, a dependency of cemsim: reinstall "
+                                  "cemsim with its dependencies (python -m pip install .)") from None
             if args.scheduler:
                 try:
                     client = Client(args.scheduler, timeout=10)
@@ -152,8 +153,9 @@ def _build_parser():
 
     p = sub.add_parser("crosscheck", help="reduced modal model against the full structural model")
     _add_model(p)
-    p.add_argument("--frequency", action="store_true", required=True,
-                   help="frequency-domain check (the only one so far): direct sparse solves vs modal sums")
+    p.add_argument("--frequency", action="store_true",
+                   help="frequency-domain check: direct sparse solves vs modal sums (the default, and the only check "
+                        "so far; accepted for scripts that name it)")
     p.add_argument("--damped", default="phase2_60", metavar="LAYOUT",
                    help="damper layout for the damped check (default phase2_60); 'none' skips it")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -209,9 +211,11 @@ def _build_parser():
     _add_model(p)
     p.add_argument("--duration", type=_positive_float, default=None, metavar="S",
                    help="record length (s; default random 120, dwell 20, decay 20, frf 600, cpot 40)")
-    p.add_argument("--seed", type=_seed, default=1, metavar="N", help="random generator seed (default 1)")
+    p.add_argument("--seed", type=_seed, default=1, metavar="N",
+                   help="random, frf, cpot: random generator seed (default 1; dwell and decay are deterministic)")
     p.add_argument("--gain", type=_nonnegative_float, default=1.0, metavar="K",
-                   help="loop gain multiplier, CPOT (default 1; 0 is the open loop)")
+                   help="random, decay, frf: loop gain multiplier (default 1; 0 is the open loop); refused by dwell "
+                        "(closes the loop at gain 1) and cpot (scans the gain)")
     p.add_argument("--delay", choices=["sample", "pade"], default="sample",
                    help="computational delay: an exact one-sample delay (default) or the analysis' Pade filter")
     p.add_argument("--plot", default=None, metavar="FILE", help="dwell: write the LOS histories to this image")
@@ -225,7 +229,8 @@ def _build_parser():
                         "then without each damper group in turn")
     _add_model(p)
     p.add_argument("--layout", default="phase2_60", metavar="NAME_OR_PATH", help="damper layout (default phase2_60)")
-    p.add_argument("--values", default=None, metavar="V,...", help="temperatures (deg F) or loss-factor scales")
+    p.add_argument("--values", default=None, metavar="V,...",
+                   help="temperature: temperatures (deg F); loss: loss-factor scales; refused by groups")
     _add_workers(p)
     p.add_argument("--json", action="store_true", help="print JSON")
 
@@ -244,21 +249,28 @@ def _build_parser():
     _add_workers(p)
     p.add_argument("--json", action="store_true", help="print JSON")
 
-    p = sub.add_parser("view", help="3D views: animated mode shapes (offline HTML page, meshcat) or the model "
-                                    "mesh (GLB)")
+    view_help = "3D views: animated mode shapes (offline HTML page, meshcat) or the model mesh (GLB)"
+    p = sub.add_parser("view", help=view_help, description=view_help + ". `view modes` takes the options of both "
+                       "targets and its own; `view model` only those of both (the others are refused).")
     p.add_argument("what", choices=["modes", "model"],
                    help="modes: mode shapes animated in a self-contained HTML page (.html) or the modes at their "
                         "peak as meshes (.glb); model: the model as a tube mesh (.glb)")
-    _add_model(p)
-    p.add_argument("--modes", default=None, metavar="N,N,...",
-                   help="mode numbers as `cemsim modes` lists them (default 7,8,9: the first elastic modes)")
-    p.add_argument("--out", default=None, metavar="FILE", help="output .html or .glb (default modes.html / model.glb)")
-    p.add_argument("--scale", type=_positive_float, default=None, metavar="X",
-                   help="factor on the mass-normalized shapes, m sqrt(kg) (default: peak 8 %% of the model length)")
-    p.add_argument("--frames", type=int, default=None, metavar="N", help="frames per cycle, a multiple of 4 (24)")
-    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
-                   help="modes solved up to this frequency (Hz; default 30)")
-    p.add_argument("--cables", action="store_true", help="also draw the suspension cables")
+    both = p.add_argument_group("options of both targets (view modes, view model)")
+    _add_model(both)
+    both.add_argument("--out", default=None, metavar="FILE",
+                      help="output: modes .html (animated) or .glb (peaks), model .glb (default modes.html / "
+                           "model.glb)")
+    both.add_argument("--cables", action="store_true", help="also draw the suspension cables")
+    only = p.add_argument_group("options of `view modes` only")
+    only.add_argument("--modes", default=None, metavar="N,N,...",
+                      help="mode numbers as `cemsim modes` lists them (default 7,8,9: the first elastic modes)")
+    only.add_argument("--scale", type=_positive_float, default=None, metavar="X",
+                      help="factor on the mass-normalized shapes, m sqrt(kg) (default: peak 8 %% of the model "
+                           "length)")
+    only.add_argument("--frames", type=int, default=None, metavar="N",
+                      help="animated page (.html) only: frames per cycle, a multiple of 4 (default 24)")
+    only.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
+                      help="modes solved up to this frequency (Hz; default 30)")
 
     p = sub.add_parser("record", help="record a random test of a controller (350 Hz digital loop) to an MCAP file "
                                       "for Foxglove")
@@ -274,19 +286,27 @@ def _build_parser():
     p.add_argument("--magnification", type=_positive_float, default=None, metavar="X",
                    help="factor on the truss displacements drawn (default: peak 5 %% of the model length)")
 
-    p = sub.add_parser("plot", help="pictures (matplotlib): the model, plant frequency responses, singular values")
+    plot_help = "pictures (matplotlib): the model, plant frequency responses, singular values"
+    p = sub.add_parser("plot", help=plot_help, description=plot_help + ". Each option group says which targets "
+                       "take it; an option given to a target that does not take it is refused.")
     p.add_argument("what", choices=["model", "frf", "sigma"],
                    help="model: 3D wireframe; frf: Bode plots of output/input pairs; sigma: singular values of "
                         "thrusters -> LOS and thrusters -> accelerometers")
-    _add_model(p)
-    p.add_argument("--out", default=None, metavar="FILE", help="output image (default: WHAT.png)")
-    p.add_argument("--damped", default=None, metavar="LAYOUT",
-                   help="frf/sigma: overlay the passively damped plant of this damper layout (e.g. phase2_60)")
-    p.add_argument("--ids", action="store_true", help="frf/sigma: identified frequencies/damping (Tables 2.1/2.3)")
-    p.add_argument("--pairs", default=None, metavar="OUT:IN,...",
-                   help="frf: output:input pairs, e.g. accel_3:thruster_3,oss1_x:thruster_1")
-    p.add_argument("--fmin", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: lowest Hz (0.05)")
-    p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: highest Hz (30)")
+    every = p.add_argument_group("options of every target (plot model, plot frf, plot sigma)")
+    _add_model(every)
+    every.add_argument("--out", default=None, metavar="FILE", help="output image (default: WHAT.png)")
+    responses = p.add_argument_group("options of `plot frf` and `plot sigma`")
+    responses.add_argument("--damped", default=None, metavar="LAYOUT",
+                           help="overlay the passively damped plant of this damper layout (e.g. phase2_60)")
+    responses.add_argument("--ids", action="store_true", help="identified frequencies/damping (Tables 2.1/2.3)")
+    responses.add_argument("--fmin", type=_positive_float, default=None, metavar="HZ",
+                           help="lowest frequency (Hz; default 0.05)")
+    responses.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ",
+                           help="highest frequency (Hz; default 30)")
+    frf = p.add_argument_group("options of `plot frf` only")
+    frf.add_argument("--pairs", default=None, metavar="OUT:IN,...",
+                     help="output:input pairs, e.g. accel_3:thruster_3,oss1_x:thruster_1 (default: four collocated "
+                          "accelerometer pairs and OSS #1 x and y)")
     return parser
 
 
@@ -314,11 +334,16 @@ def _modes(args):
         return 0
     print(f"Model {definition.name}: {len(table)} modes below {args.fmax:g} Hz "
           f"({structure.ndof} DOF, mass {structure.total_mass() / 0.45359237:.1f} lb)")
-    print(f"{'mode':>4}  {'freq (Hz)':>10}  {'description':<44} {'report':>30}  {'Hz':>7}  {'error':>7}")
+    # whole names: the columns are as wide as the longest name (the report's names run to 36 characters)
+    wd = max([len("description")] + [len(row["description"]) for row in table])
+    wr = max([len("report mode")] + [len(m.description) for m in matches])
+    print(f"{'mode':>4}  {'freq (Hz)':>10}  {'description':<{wd}}  {'report mode':<{wr + 4}}  {'report Hz':>9}  "
+          f"{'error':>8}")
     for row in table:
         m = by_mode.get(row["index"])
-        rep = "" if m is None else f"{m.index:>3} {m.description[:25]:<26}  {m.freq_hz:7.3f}  {m.error_pct:+6.1f}%"
-        print(f"{row['index']:>4}  {row['freq_hz']:10.4f}  {row['description']:<44} {rep}")
+        rep = "" if m is None else (f"{m.index:>3} {m.description:<{wr}}  {m.freq_hz:9.3f}  "
+                                    f"{m.error_pct:+6.1f} %")
+        print(f"{row['index']:>4}  {row['freq_hz']:10.4f}  {row['description']:<{wd}}  {rep}".rstrip())
     missing = [m for m in matches if m.matched_index is None]
     for m in missing:
         print(f"   report mode {m.index} ({m.description}, {m.freq_hz} Hz): no match", file=sys.stderr)
@@ -337,11 +362,13 @@ def _elements(args):
              "static_force_lb": r["static_force"] / LBF} for r in rows]}
         print(json.dumps(out, indent=2))
         return 0
-    print(f"{'id':>5}  {'group':<44} {'bay':>4} {'type':<16} {'length (in)':>11} {'k (lb/in)':>11} "
+    wg = max([len("group")] + [len(r["group"]) for r in rows])  # whole group names
+    wt = max([len("type")] + [len(r["type"]) for r in rows])
+    print(f"{'id':>5}  {'group':<{wg}} {'bay':>4} {'type':<{wt}} {'length (in)':>11} {'k (lb/in)':>11} "
           f"{'static (lb)':>11}")
     for r in rows:
         bay = "" if r["bay"] is None else r["bay"]
-        print(f"{r['id']:>5}  {r['group'][:44]:<44} {bay:>4} {r['type']:<16} {r['length'] / IN:11.3f} "
+        print(f"{r['id']:>5}  {r['group']:<{wg}} {bay:>4} {r['type']:<{wt}} {r['length'] / IN:11.3f} "
               f"{r['stiffness'] / (LBF / IN):11.1f} {r['static_force'] / LBF:11.3f}")
     return 0
 
@@ -396,8 +423,10 @@ def _dampers(args):
           f"ratios design/table")
     for name, rows in table.items():
         print(f"\n{name}")
-        print(f"{'band':>4} {'ref Hz':>6} {'band Hz':<9}  {'design k':>8} {'eta':>6}  {'T4.10 k':>8} {'eta':>6} "
-              f"{'k ratio':>7} {'eta ratio':>9}  {'T4.12 k':>8} {'eta':>6} {'k ratio':>7} {'eta ratio':>9}")
+        print(f"{'':<21}  {'design':^15}  {'Table 4.10 (predicted)':^33}  "
+              f"{'Table 4.12 (measured)':^33}".rstrip())
+        print(f"{'band':>4} {'ref Hz':>6} {'band Hz':<9}  {'k kip/in':>8} {'eta':>6}  {'k kip/in':>8} {'eta':>6} "
+              f"{'k ratio':>7} {'eta ratio':>9}  {'k kip/in':>8} {'eta':>6} {'k ratio':>7} {'eta ratio':>9}")
         for r in rows:
             design = r["design"]
             print(f"{r['band']:>4} {r['ref_hz']:6.1f} {r['lo_hz']:4.1f}-{r['hi_hz']:<4.1f}  "
@@ -497,10 +526,10 @@ def _mse(args):
         print(f"\nsystem mode {mode}: percent elastic strain energy by group (largest first); geometric strain "
               f"energy (cable and strut preload) {shares['geometric_pct']:.2f} % of the total")
         for group, pct in list(shares["groups"].items())[:12]:
-            print(f"  {group:<50} {pct:7.2f}")
+            print(f"  {group:<50} {pct:7.2f} %")
         print("  by bay:")
         for key, pct in list(shares["bays"].items())[:12]:
-            print(f"  {key:<50} {pct:7.2f}")
+            print(f"  {key:<50} {pct:7.2f} %")
     return 0
 
 
@@ -580,7 +609,7 @@ def _openloop(args):
         return 0
     how = result["calibration"] or "given"
     print(f"Open-loop RMS LOS (arc-sec), 1-10 Hz random thruster commands of equal intensity "
-          f"W = {result['disturbance_intensity']:.4g} ({how})")
+          f"W = {result['disturbance_intensity']:.4g} V^2 s ({how})")
     if result["fitted_ratios"]:
         print(f"(the model was calibrated to Table 3.1's ratios of {', '.join(result['fitted_ratios'])} to oss1x: "
               "those undamped values are fitted, not predicted; the damped ones are predictions)")
@@ -750,14 +779,14 @@ def _simulate(args):
               f"(after {r.settle_s:g} s), "
               f"1-10 Hz thruster commands {r.disturbance_rms_volts:.3f} V RMS each, loop gain {r.gain:g}, "
               f"delay {r.delay}, seed {r.seed}")
-        print(f"{'output':<10} {'simulated':>10} {'covariance':>11} {'sim/cov':>8} {'report meas.':>13}")
+        print(f"{'output':<15} {'simulated':>10} {'covariance':>11} {'sim/cov':>8} {'report meas.':>13}")
         meas = ref.get("measured_closed_loop") or {}
         for k, v in r.rms_arcsec.items():
             p = r.predicted_arcsec[k]
-            print(f"{k + ' (as)':<10} {v:10.2f} {p:11.2f} {v / p:8.3f} {meas.get(k, float('nan')):13.2f}")
+            print(f"{k + ' (arc-sec)':<15} {v:10.2f} {p:11.2f} {v / p:8.3f} {meas.get(k, float('nan')):13.2f}")
         mv = ref.get("measured_volts") or [float("nan")] * 8
         for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):
-            print(f"{'u' + str(j + 1) + ' (V)':<10} {v:10.4f} {p:11.4f} {v / p:8.3f} {mv[j]:13.4f}")
+            print(f"{'u' + str(j + 1) + ' (V)':<15} {v:10.4f} {p:11.4f} {v / p:8.3f} {mv[j]:13.4f}")
         return 0
     if args.test == "dwell":
         r = dwell_test(plant, controller, first3, duration_s=dur or 20.0, delay=args.delay)
@@ -771,7 +800,9 @@ def _simulate(args):
             return 0
         print(f"Dwell test of {controller.name}: sines at {', '.join(f'{f:.3f}' for f in r.frequencies_hz)} Hz, "
               f"{r.amplitude_volts:g} V on every thruster for {r.t_excite_s:g} s; loop closed at {r.t_close_s:g} s")
-        print(f"{'output':<8} {'RMS 5 s before (as)':>20} {'after, closed':>14} {'after, open':>12} {'ratio':>7}")
+        print("RMS LOS (arc-sec) over the 5 s before the loop closes and the 5 s after, closed or left open; "
+              "ratio closed / open")
+        print(f"{'output':<8} {'before':>20} {'after, closed':>14} {'after, open':>12} {'ratio':>7}")
         for k in r.rms_open_arcsec:
             a, b = r.rms_closed_arcsec[k], r.rms_open_loop_arcsec[k]
             print(f"{k:<8} {r.rms_open_arcsec[k]:20.2f} {a:14.2f} {b:12.2f} {a / b:7.3f}")
@@ -929,6 +960,8 @@ def _view(args):
                                 ("--fmax", args.fmax)) if v is not None]
         if given:
             raise CemsimError(f"{', '.join(given)}: for 'view modes', not 'view model'")
+    if suffix == ".glb" and args.frames is not None:
+        raise CemsimError("--frames: for the animated page (--out FILE.html); a .glb holds each mode at its peak")
     args.modes = "7,8,9" if args.modes is None else args.modes
     args.frames = 24 if args.frames is None else args.frames
     args.fmax = 30.0 if args.fmax is None else args.fmax

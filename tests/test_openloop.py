@@ -1,5 +1,7 @@
 """Open-loop RMS LOS against Tables 3.1 and 4.17 (issue 5), and the disturbance calibration."""
 
+import re
+
 import pytest
 
 from cemsim.cli import main
@@ -68,7 +70,9 @@ def test_fitted_ratios_are_declared(result, capsys):
     # cem_phase2 is calibrated to the five Table 3.1 ratios: the result and the text say they are fitted
     assert result["fitted_ratios"] == ["oss1y", "oss2x", "oss2y", "oss4x", "oss4y"]
     assert main(["openloop"]) == 0
-    assert "those undamped values are fitted, not predicted" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "those undamped values are fitted, not predicted" in out
+    assert re.search(r"W = [0-9.]+ V\^2 s \(", out.splitlines()[0])  # the intensity with its unit (issue 21)
 
 
 def test_a_model_without_ratio_targets_fits_none():

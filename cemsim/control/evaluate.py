@@ -388,7 +388,7 @@ class ControllerEvaluation:
         lines.append(f"{'CPOT gain limit (s / ' + hz + ')':<36} "
                      f"{f'{self.cpot_limit:.3f} / {self.cpot_limit_discrete:.3f}':>22} {rv(['cpot_limit']):>22}")
         lines.append("")
-        lines.append(f"RMS LOS (arc-sec), disturbance intensity {self.disturbance_intensity:.4g} "
+        lines.append(f"RMS LOS (arc-sec), disturbance intensity {self.disturbance_intensity:.4g} V^2 s "
                      "(calibrated, Table 3.1)")
         lines.append(f"{'output':<8} {'OL':>8} {'CL':>8} {'red.':>6}   {'rep meas OL':>12} {'meas CL':>8} "
                      f"{'pred CL':>8}")
