@@ -49,9 +49,17 @@ def run_cli(argv, capsys):
 def reproduction(tmp_path_factory):
     """The folder of one ``cemsim reproduce --json`` run (about 3.5 min), shared by the session: tests/test_reproduce.py
     checks the report; tests/test_tuned.py, tests/test_hac.py and tests/test_sensitivity.py read evaluations from
-    its results.json."""
+    its results.json. CEMSIM_REPRODUCTION=DIR checks the folder of a run made before (e.g. an acceptance run of
+    `cemsim reproduce --out DIR`) instead of making a new one."""
+    import os
+
     from cemsim.cli import main
 
+    given = os.environ.get("CEMSIM_REPRODUCTION")
+    if given:
+        if not (Path(given) / "results.json").is_file():
+            pytest.fail(f"CEMSIM_REPRODUCTION={given}: no results.json there (not a `cemsim reproduce` folder)")
+        return Path(given)
     out = tmp_path_factory.mktemp("reproduction")
     assert main(["reproduce", "--out", str(out), "--json"]) == 0
     return out
