@@ -77,8 +77,11 @@ def exact_damping(structure, result, properties, indices=None, tolerance=1e-6, m
     -------
     ExactDamping
     """
+    from cemsim.damping.mse import unit_factors
+
     idx = result.damper_index
     types = result.damper_types
+    k_unit, eta_unit = unit_factors(properties, len(idx))
     base_k = structure.layout.member_stiffness[idx]
     K0 = (structure.K - axial_stiffness_matrix(structure.layout, structure.xyz, idx, base_k)).tocsc()
     M = structure.M.tocsc()
@@ -106,7 +109,7 @@ def exact_damping(structure, result, properties, indices=None, tolerance=1e-6, m
         while not converged and n_it < max_iterations:
             n_it += 1
             props = np.array([properties.at_frequency(t, f) for t in types])
-            k_complex = props[:, 0] * (1.0 + 1j * props[:, 1])
+            k_complex = props[:, 0] * k_unit * (1.0 + 1j * props[:, 1] * eta_unit)
             K = (K0 + axial_stiffness_matrix(structure.layout, structure.xyz, idx, k_complex, dtype=complex)).tocsc()
             lu = spla.splu((K - lam * M).tocsc())
             op = spla.LinearOperator(M.shape, matvec=lambda x, lu=lu: lu.solve(M @ x), dtype=complex)

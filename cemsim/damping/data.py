@@ -17,8 +17,8 @@ from cemsim.errors import ModelFileError
 from cemsim.structure.schema import _data_dir
 from cemsim.tomlio import read_toml
 
-__all__ = ["Band", "BandTable", "DamperLayout", "dampers_dir", "load_bands", "load_layout", "list_layouts",
-           "KIP_PER_IN"]
+__all__ = ["Band", "BandTable", "DamperLayout", "dampers_dir", "layout_toml", "load_bands", "load_layout",
+           "list_layouts", "write_layout", "KIP_PER_IN"]
 
 KIP_PER_IN = 4448.2216152605 / 0.0254  # N/m
 
@@ -234,3 +234,61 @@ def load_layout(name_or_path):
         groups.append((str(g.get("note", f"group {i + 1}")), tuple(range(ids[0], ids[1] + 1))))
     return DamperLayout(str(head["name"]), str(head.get("description", "")), str(head.get("source", "")),
                         str(candidate), tuple(sorted(members.items())), tuple(groups))
+
+
+def _toml_string(text):
+    return '"' + str(text).replace("\\", "\\\\").replace('"', '\\"').replace("\n", " ") + '"'
+
+
+def layout_toml(layout, header=()):
+    """The text of a layout file (``dampers/layouts/*.toml`` format, read by :func:`load_layout`) for ``layout``:
+    one ``[[group]]`` per run of consecutive member ids of one type and one group of ``layout.groups`` (members
+    outside every group form their own runs); ``header``: comment lines put first."""
+    members = dict(layout.members)
+    note_of = {}
+    for note, ids in layout.groups:
+        for i in ids:
+            if i in members:
+                note_of.setdefault(i, note)
+    lines = [f"# {h}" for h in header]
+    lines += ["[layout]", f"name = {_toml_string(layout.name)}", f"description = {_toml_string(layout.description)}",
+              f"source = {_toml_string(layout.source)}"]
+    run = []
+
+    def flush():
+        if run:
+            first, last = run[0], run[-1]
+            lines.extend(["", "[[group]]", f"ids = [{first}, {last}]", f"type = {_toml_string(members[first])}"]
+                         + ([f"note = {_toml_string(note_of[first])}"] if first in note_of else []))
+            run.clear()
+
+    for i in sorted(members):
+        if run and not (i == run[-1] + 1 and members[i] == members[run[-1]] and note_of.get(i) == note_of.get(run[-1])):
+            flush()
+        run.append(i)
+    flush()
+    return "\n".join(lines) + "\n"
+
+
+def write_layout(layout, path, header=()):
+    """Write ``layout`` as a layout file at ``path`` (atomically: a temporary file in the same folder renamed into
+    place), readable by :func:`load_layout` and so by every command's ``--layout`` / ``--damped``."""
+    import os
+    import tempfile
+
+    from cemsim.errors import CemsimError
+
+    path = Path(path)
+    if path.suffix != ".toml":
+        raise CemsimError(f"a layout file is TOML: give a .toml path, not {path}")
+    if not layout.members:
+        raise CemsimError(f"layout {layout.name!r} has no dampers: a layout file needs at least one [[group]]")
+    text = layout_toml(layout, header)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise CemsimError(f"cannot write {path}: {exc}") from None
+    return path

@@ -27,7 +27,7 @@ from cemsim.errors import CemsimError
 from cemsim.modal import Modes, mac, solve_modes
 
 __all__ = ["BandProperties", "ConstantProperties", "DesignProperties", "PropertySource", "MseResult", "added_damping",
-           "banded_mse", "damper_members"]
+           "banded_mse", "damper_members", "unit_factors"]
 
 
 def added_damping(eta, elastic_share):
@@ -128,6 +128,20 @@ class DesignProperties:
         return float(k), float(eta)
 
 
+def unit_factors(properties, n_dampers):
+    """The per-unit (stiffness, loss factor) factors of a property source, one per damper in the layout's member
+    order: its optional attribute ``unit_factors`` (unit-to-unit scatter of a Monte Carlo, :mod:`cemsim.sweep`),
+    ones without it."""
+    factors = getattr(properties, "unit_factors", None)
+    if factors is None:
+        return np.ones(n_dampers), np.ones(n_dampers)
+    k, eta = (np.asarray(f, float) for f in factors)
+    if k.shape != (n_dampers,) or eta.shape != (n_dampers,) or not (np.all(k > 0) and np.all(eta > 0)):
+        raise CemsimError(f"{properties.name}: unit_factors must be two arrays of {n_dampers} positive factors "
+                          f"(one per damper of the layout), got shapes {k.shape} and {eta.shape}")
+    return k, eta
+
+
 def damper_members(structure, layout: DamperLayout, types=None):
     """Indices (positions in ``definition.members``) and types of the damped members of a layout."""
     layout.check_against(structure.definition, types if types is not None else sorted(set(
@@ -222,6 +236,7 @@ def banded_mse(structure, layout: DamperLayout, bands: BandTable, properties: Pr
     MseResult
     """
     idx, types = damper_members(structure, layout, bands.types or None)
+    k_unit, eta_unit = unit_factors(properties, len(idx))
     solutions = []
     expected = None
     for band in bands.bands:
@@ -231,6 +246,7 @@ def banded_mse(structure, layout: DamperLayout, bands: BandTable, properties: Pr
         eta = np.empty(len(idx))
         for d, t in enumerate(types):
             k[d], eta[d] = properties.at_band(t, band)
+        k, eta = k * k_unit, eta * eta_unit
         damped = structure.with_member_stiffness(idx, k)
         modes = solve_modes(damped, fmax=fmax * 1.15, solver=solver, expected_modes=expected)
         expected = len(modes)
