@@ -287,7 +287,53 @@ def _build_parser():
                    help="frf: output:input pairs, e.g. accel_3:thruster_3,oss1_x:thruster_1")
     p.add_argument("--fmin", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: lowest Hz (0.05)")
     p.add_argument("--fmax", type=_positive_float, default=None, metavar="HZ", help="frf/sigma: highest Hz (30)")
+    _add_optimize_and_sweep(sub)
     return parser
+
+
+def _add_optimize_and_sweep(sub):
+    """The parsers of ``optimize`` (damper placement) and ``sweep`` (spec-file sweeps and Monte Carlo studies)."""
+    p = sub.add_parser("optimize", help="damper placement: the fewest dampers that meet Table 4.16's required "
+                                        "damping, or the least RMS LOS for a count (greedy by MSE, then swaps)")
+    _add_model(p)
+    p.add_argument("--objective", choices=["required-damping", "los"], default="required-damping",
+                   help="required-damping (default): the fewest dampers giving the modes their required total "
+                        "damping; los: the least average RMS LOS (open loop, or closed with --controller) for "
+                        "--budget dampers")
+    p.add_argument("--budget", type=int, default=None, metavar="N",
+                   help="the most dampers (required-damping) or their count (los); default 60, phase2_60's")
+    p.add_argument("--type-budget", default=None, metavar="TYPE=N,...",
+                   help="the most units per damper type (default phase2_60's: phase1_longeron=12,"
+                        "phase2_longeron=32,phase2_diagonal=16)")
+    p.add_argument("--required", default=None, metavar="MODE=PCT,...",
+                   help="required total damping (%%) per Table 2.1 report mode (default Table 4.16's modes 10-23: "
+                        "10=1.35,11=2.1,20=1.25,21=1.5,22=0.5,23=2.1)")
+    p.add_argument("--properties", choices=["measured", "predicted", "design"], default="measured",
+                   help="damper properties: Table 4.12 (default), Table 4.10 or the design equations")
+    p.add_argument("--temperature", type=float, default=None, metavar="F",
+                   help="VEM temperature of --properties design (deg F, 70-79.5)")
+    p.add_argument("--controller", default=None, metavar="H2_NAME",
+                   help="los: close this H2 controller on every damped plant (closed-loop LOS objective)")
+    p.add_argument("--resynthesize", action="store_true",
+                   help="los with --controller: re-design the controller on each damped plant")
+    p.add_argument("--out", default="optimized_layout.toml", metavar="LAYOUT.toml",
+                   help="write the found layout here (default optimized_layout.toml; any --layout/--damped reads it)")
+    _add_workers(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("sweep", help="a sweep or Monte Carlo study described in a spec file, resumable, results in "
+                                     "SQLite, on a local dask cluster by default")
+    p.add_argument("spec", metavar="SPEC.toml", help="the sweep specification (examples/sweeps/)")
+    p.add_argument("--out", required=True, metavar="RESULTS.sqlite",
+                   help="the results database (created, or resumed: the cases it holds are skipped)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local dask.distributed cluster of N worker processes (default: one per core); 0: serial")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a running dask.distributed scheduler (e.g. tcp://127.0.0.1:8786)")
+    p.add_argument("--summary", action="store_true",
+                   help="print quantiles of every result and where the report's values fall in them")
+    p.add_argument("--plot", default=None, metavar="FILE", help="write histograms with the report's values marked")
+    p.add_argument("--json", action="store_true", help="print JSON")
 
 
 def _modes(args):
@@ -995,11 +1041,145 @@ def _record(args):
     return 0
 
 
+def _required_list(text):
+    out = {}
+    for item in _comma_items(text, "--required", "MODE=PCT pairs", "10=1.35,11=2.1"):
+        mode, sep, pct = item.partition("=")
+        try:
+            m, v = int(mode), float(pct)
+        except ValueError:
+            m = v = None
+        if not sep or m is None or m < 1 or not (0 < v < 100):
+            raise CemsimError(f"--required takes MODE=PCT pairs (a report mode number and a damping in %, e.g. "
+                              f"10=1.35), not {item!r}")
+        out[m] = v
+    return out
+
+
+def _type_budget(text):
+    out = {}
+    for item in _comma_items(text, "--type-budget", "TYPE=N pairs", "phase2_longeron=20,phase2_diagonal=10"):
+        name, sep, n = item.partition("=")
+        if not sep or not n.strip().isdigit():
+            raise CemsimError(f"--type-budget takes TYPE=N pairs (a damper type and a whole number), not {item!r}")
+        out[name.strip()] = int(n)
+    return out
+
+
+def _optimize(args):
+    from cemsim.damping.data import write_layout
+    from cemsim.placement import optimize_placement
+
+    _check_workers(args)
+    if Path(args.out).suffix != ".toml":
+        raise CemsimError(f"--out writes a layout file (TOML): give a .toml path, not {args.out}")
+    check_writable(args.out)
+    if args.budget is not None and args.budget < 1:
+        raise CemsimError(f"--budget must be at least 1, got {args.budget}")
+    required = _required_list(args.required) if args.required is not None else None
+    if required is not None and args.objective != "required-damping":
+        raise CemsimError("--required sets the required-damping objective's targets: not with --objective los")
+    budget = _type_budget(args.type_budget) if args.type_budget is not None else None
+    from cemsim.structure import build_structure
+
+    structure = build_structure(args.model, cross_check=False)
+    with _dask_client(args) as client:
+        result = optimize_placement(structure, objective=args.objective, required=required, budget=args.budget,
+                                    type_budget=budget, properties=args.properties, temperature_F=args.temperature,
+                                    controller=args.controller, resynthesize=args.resynthesize, client=client,
+                                    progress=not args.json, name=Path(args.out).stem)
+    layout = result.layout
+    if layout.members:
+        write_layout(layout, args.out, header=[f"Written by cemsim optimize --objective {args.objective} on "
+                                               f"{structure.name}: {result.message}"])
+        import dataclasses
+
+        result = dataclasses.replace(result, layout=dataclasses.replace(layout, path=str(args.out)))
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+        return 0
+    print(f"Damper placement on {structure.name} ({args.objective}, {args.properties} damper properties, "
+          f"{result.evaluations} layouts reanalysed, {result.backend})")
+    print(result.table())
+    print(f"wrote {args.out} (cemsim mse --layout {args.out}; openloop/plot --damped {args.out})" if layout.members
+          else "no damper was placed: no layout written")
+    return 0
+
+
+class _Terminated(Exception):
+    """SIGTERM during a sweep (raised by its signal handler, so that the cluster is closed)."""
+
+
+def _sweep(args):
+    import os
+    import signal
+
+    from cemsim import sweep as sw
+
+    if args.workers is not None and args.workers < 0:
+        raise CemsimError(f"--workers must be >= 0, got {args.workers}")
+    if args.workers and args.scheduler:
+        raise CemsimError("give --workers (a local cluster) or --scheduler (a running one), not both")
+    if Path(args.out).suffix not in (".sqlite", ".db", ".sqlite3"):
+        raise CemsimError(f"--out is an SQLite database: give a .sqlite path, not {args.out}")
+    if not Path(args.out).exists():
+        check_writable(args.out)
+    if args.plot:
+        from cemsim.viz.plots import check_image_path
+
+        check_image_path(args.plot)
+        check_writable(args.plot)
+    spec = sw.load_sweep_spec(args.spec)
+    pending = sw.pending_cases(spec, args.out)
+    if args.workers is None and not args.scheduler:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        args.workers = min(cores, len(pending)) if len(pending) > 1 else 0
+    elif not pending:
+        args.workers, args.scheduler = 0, None
+
+    def stop(signum, frame):
+        raise _Terminated()
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        with _dask_client(args) as client:
+            run = sw.run_sweep(spec, args.out, client=client, progress=True)
+    except _Terminated:
+        held = len(sw.pending_cases(spec, args.out, done=True))
+        print(f"cemsim: sweep {spec.name!r} stopped by SIGTERM: {held} of {len(sw.generate_cases(spec))} cases are "
+              f"in {args.out}; run the same command again to finish", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print(f"cemsim: sweep {spec.name!r} interrupted; run the same command again to finish", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    out = {"run": run.as_dict()}
+    if args.summary or args.json:
+        out["summary"] = sw.summarize(args.out)
+    if args.plot:
+        out["plot"] = str(sw.plot_summary(args.out, args.plot))
+    if args.json:
+        from cemsim.jsonable import jsonable
+
+        print(json.dumps(jsonable(out), indent=2))
+        return 0
+    rate = f", {run.cases_per_s:.2f} cases/s" if run.run else ""
+    print(f"Sweep {run.name!r}: {run.total} cases, {run.skipped} already in {run.database}, {run.run} run "
+          f"({run.failed} failed) on {run.backend} in {run.wall_s:.1f} s{rate}")
+    if args.summary:
+        print(sw.summary_table(out["summary"]))
+    if args.plot:
+        print(f"wrote {args.plot}")
+    return 0
+
+
 _COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate, "whatif": _whatif,
              "modes": _modes, "elements": _elements, "reproduce": _reproduce, "calibrate": _calibrate, "mse": _mse,
              "crosscheck": _crosscheck, "openloop": _openloop,
              "dampers": _dampers, "plot": _plot, "view": _view, "record": _record,
              "sensitivity": _sensitivity}
+_COMMANDS.update({"optimize": _optimize, "sweep": _sweep})
 
 
 def main(argv=None):
