@@ -519,7 +519,7 @@ def optimize_placement(structure=None, *, objective="required-damping", modes=No
 
     from cemsim.openloop import open_loop_rms
 
-    ol = open_loop_rms(structure, modes=modes)
+    ol = open_loop_rms(structure, modes=modes) if objective == "los" else None
     if objective == "required-damping":
         obj = _RequiredDamping(targets, [required[m] for m in required if m in report_modes], reanalysis)
     else:
