@@ -124,6 +124,8 @@ def _build_parser():
 
     p = sub.add_parser("reproduce", help="run the study and write the reproduction report")
     p.add_argument("--out", default="reproduction", metavar="DIR", help="output folder (default: reproduction)")
+    p.add_argument("--monte-carlo", type=int, default=200, metavar="N",
+                   help="cases of the reconstruction Monte Carlo, on a local dask cluster (default 200; 0 skips it)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
 
     p = sub.add_parser("calibrate", help="tune the model's declared parameters to the report's FEM modes")
@@ -395,7 +397,9 @@ def _elements(args):
 def _reproduce(args):
     from cemsim.reproduce import reproduce
 
-    result = reproduce(args.out, progress=not args.json)
+    if args.monte_carlo < 0:
+        raise CemsimError(f"--monte-carlo must be >= 0 (0 skips it), got {args.monte_carlo}")
+    result = reproduce(args.out, progress=not args.json, monte_carlo=args.monte_carlo)
     if args.json:
         print(json.dumps(result, indent=2))
     return 0

@@ -199,12 +199,11 @@ class Reanalysis:
         js = np.array([j for j, _ in options], int)
         delta = self.B_t[js][:, S] @ Q[:, mode]
         omega2 = (2.0 * np.pi * solution["freq_hz"][mode]) ** 2
-        out = np.empty(len(options))
-        for i, (j, t) in enumerate(options):
-            k, eta = self.band_properties(t, band)
-            amplification = 1.0 / (1.0 + (k - self.k0[j]) * self.flexibility[j])
-            out[i] = 0.5 * eta * k * (delta[i] * amplification) ** 2 / omega2
-        return out
+        props = {t: self.band_properties(t, band) for t in {t for _, t in options}}
+        k = np.array([props[t][0] for _, t in options])
+        eta = np.array([props[t][1] for _, t in options])
+        amplification = 1.0 / (1.0 + (k - self.k0[js]) * self.flexibility[js])
+        return 0.5 * eta * k * (delta * amplification) ** 2 / omega2
 
     def modal_data(self, chosen, fmax=30.0):
         """(freq_hz, zeta = 0.1 % + added, phi on every DOF) of a layout, as

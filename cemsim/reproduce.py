@@ -618,7 +618,142 @@ def _sensitivity_section(definition, out):
     return lines, result.as_dict()
 
 
-def reproduce(out="reproduction", progress=True, model=None):
+#: report Table 4.16, ERA damping (%) of the passively damped article (phase2_60), beside the requirements
+TABLE_4_16_ERA = {10: 4.00, 11: 4.65, 20: 7.89, 21: 4.35, 22: 3.20, 23: 3.44}
+
+
+def _placement_section(structure, modes, out):
+    from cemsim.damping.data import write_layout
+    from cemsim.placement import INHERENT_PCT, optimize_placement
+
+    result = optimize_placement(structure, modes=modes, progress=False, name="optimized_layout")
+    path = write_layout(result.layout, out / "optimized_layout.toml",
+                        header=[f"Written by cemsim reproduce (cemsim optimize): {result.message}"])
+    ref = {m["report_mode"]: m for m in result.reference["modes"]}
+    by = result.layout.count_by_type()
+    lines = ["", "## 13. Damper placement optimized for Table 4.16's requirements (beyond the report)", "",
+             "The report chose its 60 damped struts by hand from strain-energy tables (§4.3.5). `cemsim optimize` "
+             "places dampers on the longerons and face diagonals of the main truss, laser tower and reflector truss "
+             "(a longeron damper on a 10-in longeron, the diagonal damper on a 14.1-in diagonal; at most "
+             + ", ".join(f"{n} {t}" for t, n in result.budget.items()) + " units, phase2_60's), measured damper "
+             "properties (Table 4.12): greedy by modal strain energy, then swaps, on a Ritz reanalysis (the undamped "
+             "modes and the static correction vector of every candidate strut), and checks the found layout by the "
+             "full banded MSE and the exact complex-mode check. Total damping = "
+             f"{INHERENT_PCT:g} % inherent (the report's design assumption, §4.2) + added; the required values are "
+             "Table 4.16's (P2090992 numbering; modes matched by Table 2.1's names). "
+             f"{result.evaluations} layouts were reanalysed.", "",
+             "| report mode | required % (Table 4.16) | optimized: MSE % | optimized: exact % | phase2_60: MSE % | "
+             "phase2_60: exact % | report ERA % (phase2_60 article) |", "|---|---|---|---|---|---|---|"]
+    for m in result.modes:
+        r = ref.get(m["report_mode"], {})
+        lines.append(f"| {m['report_mode']} | {_fmt(m['required_pct'])} | {_fmt(m.get('total_damping_pct'), '.2f')} | "
+                     f"{_fmt(m.get('exact_total_pct'), '.2f')} | {_fmt(r.get('total_damping_pct'), '.2f')} | "
+                     f"{_fmt(r.get('exact_total_pct'), '.2f')} | {_fmt(TABLE_4_16_ERA.get(m['report_mode']), '.2f')} |")
+    lines += ["", f"{len(result.layout.members)} dampers (" + ", ".join(f"{n} {t}" for t, n in sorted(by.items()))
+              + f") against phase2_60's {result.reference['dampers']}: {result.message}. The layout is written to "
+              f"[{path.name}]({path.name}) (`cemsim mse --layout {path.name}`). Table 4.16 lists ten more modes "
+              "(28-50) of the P2090992 model that Table 2.1 does not name; they are not matched here."]
+    return lines, result.as_dict()
+
+
+def _monte_carlo_section(out, cases, progress=None):
+    """The reconstruction Monte Carlo (examples/sweeps/reconstruction_mc.toml, ``cases`` cases) on a local dask
+    cluster of one worker per core, its SQLite database in ``out``."""
+    import argparse
+    import dataclasses
+
+    from cemsim.cli import _dask_client
+    from cemsim.openloop import KEYS
+    from cemsim.structure.schema import _data_dir
+    from cemsim.sweep import load_sweep_spec, plot_summary, run_sweep, summarize
+
+    spec_path = _data_dir("examples") / "sweeps" / "reconstruction_mc.toml"  # the wheel ships it beside the models
+    spec = dataclasses.replace(load_sweep_spec(spec_path), cases=int(cases))
+    db = out / "monte_carlo.sqlite"
+    for f in (db, out / "monte_carlo.sqlite-journal"):
+        if f.exists():
+            f.unlink()
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    workers = min(cores, int(cases))
+    with _dask_client(argparse.Namespace(workers=workers if workers > 1 else 0, scheduler=None)) as client:
+        run = run_sweep(spec, db, client=client, progress=False)
+    summary = summarize(db)
+    metrics = summary["metrics"]
+    n_params = len(spec.parameters)
+    lines = ["", "## 14. Monte Carlo of the reconstruction (beyond the report)", "",
+             f"{summary['done']} models ({summary['failed']} failed) with the {n_params} tuned and assumed parameters "
+             "of the model file drawn lognormal about their values within their bounds (`examples/sweeps/"
+             "reconstruction_mc.toml` says which and why; the values the report states are held), each rebuilt, its "
+             "modes matched to Table 2.1 by name, and H2/LQG A1.4 (printed weights) re-synthesized on it and closed "
+             f"on its evaluation plant: `cemsim sweep` on a local dask cluster ({run.backend}, {workers} workers, "
+             f"{run.cases_per_s:.2f} models/s, {run.wall_s:.0f} s; the cases in [{db.name}]({db.name})). "
+             "'at' is the share of the models at or below the report's value: near 0 or 100 % the report's value "
+             "lies outside what this reconstruction allows.", "",
+             "| quantity | unit | 5 % | 25 % | median | 75 % | 95 % | report | report at |",
+             "|---|---|---|---|---|---|---|---|---|"]
+
+    def row(name, label, unit, scale=1.0):
+        s = metrics.get(name, {})
+        if not s.get("n"):
+            return f"| {label} | {unit} | - | - | - | - | - | - | - |"
+        q = " | ".join(_fmt(scale * s["quantiles"][k]) for k in ("5", "25", "50", "75", "95"))
+        rep = s.get("report")
+        at = "-" if rep is None else f"{s['report_percentile']:.0f} %"
+        return f"| {label} | {unit} | {q} | {_fmt(None if rep is None else scale * rep)} | {at} |"
+
+    lines.append(row("controller_reduction_x", "A1.4 average x RMS LOS reduction (§3.3.4 predicted)", "%", 100.0))
+    lines.append(row("controller_reduction_y", "A1.4 average y RMS LOS reduction (§3.3.4 predicted)", "%", 100.0))
+    stable = metrics.get("controller_stable", {})
+    for name in metrics:
+        if name.startswith("f_"):
+            lines.append(row(name, f"Table 2.1 mode {name[2:]} (FEM)", "Hz"))
+    for k in KEYS:
+        lines.append(row(f"los_{k}", f"open-loop RMS LOS {k} (Table 3.1 predicted)", "arc-sec"))
+    from cemsim.control.evaluate import report_reductions
+
+    measured = report_reductions("h2-a1.4")["measured"]
+    text = []
+    for axis in ("x", "y"):
+        s = metrics.get(f"controller_reduction_{axis}", {})
+        if s.get("n"):
+            values = 100 * np.array([s["quantiles"][k] for k in ("5", "95")])
+            m_at = _share_below(db, f"controller_reduction_{axis}", measured[f"average_{axis}"])
+            text.append(f"A1.4's average {axis} reduction lies in {values[0]:.1f} .. {values[1]:.1f} % for 90 % of the "
+                        f"models (median {100 * s['quantiles']['50']:.1f} %); the report's predicted "
+                        f"{100 * s['report']:.1f} % lies at {s['report_percentile']:.0f} % of them and its measured "
+                        f"{100 * measured[f'average_{axis}']:.1f} % at {m_at:.0f} %.")
+    outside = [name[2:] for name, s in metrics.items() if name.startswith("f_") and s.get("report_percentile")
+               is not None and not 5.0 <= s["report_percentile"] <= 95.0]
+    n_f = sum(1 for n in metrics if n.startswith("f_"))
+    text.append(f"The report's frequency lies outside the models' 5-95 % range for {len(outside)} of the {n_f} "
+                "Table 2.1 modes" + (f" (mode{'s' if len(outside) > 1 else ''} {', '.join(outside)})" if outside
+                                     else "") + "; "
+                f"A1.4 was stable on {int(round(stable.get('mean', 0) * stable.get('n', 0)))} of {stable.get('n', 0)} "
+                f"models. Per model {summary['wall_s_per_case']:.2f} s (wall, on a worker).")
+    lines += [""] + [" ".join(text)]
+    try:
+        picture = plot_summary(db, out / "monte_carlo.png",
+                               metrics=["controller_reduction_x", "controller_reduction_y"]
+                               + [n for n in metrics if n.startswith("f_") and int(n[2:]) >= 7]).name
+        lines += ["", f"![monte carlo]({picture})"]
+    except Exception as exc:  # a picture must not stop the report
+        lines += ["", f"(Monte Carlo histograms not drawn: {exc})"]
+    return lines, {"run": run.as_dict(), "summary": summary}
+
+
+def _share_below(db, metric, value):
+    import sqlite3
+
+    con = sqlite3.connect(str(db))
+    try:
+        v = np.array([r[0] for r in con.execute(f'SELECT "m_{metric}" FROM cases WHERE status = \'done\'')
+                      if r[0] is not None], float)
+    finally:
+        con.close()
+    return float(100.0 * np.mean(v <= value)) if v.size else float("nan")
+
+
+def reproduce(out="reproduction", progress=True, model=None, monte_carlo=200):
     """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
 
     Returns
@@ -640,7 +775,7 @@ def reproduce(out="reproduction", progress=True, model=None):
     if not os.access(out, os.W_OK):
         raise CemsimError(f"reproduce: the output folder {out} is not writable")
     start = time.perf_counter()
-    steps = _Steps(13, progress)
+    steps = _Steps(15, progress)
     definition = load_model(model)
     steps.step("structure")
     structure = build_structure(definition)
@@ -686,6 +821,17 @@ def reproduce(out="reproduction", progress=True, model=None):
     steps.step("parameter sensitivity")
     sensitivity_lines, sensitivity = _sensitivity_section(definition, out)
     lines += sensitivity_lines
+    steps.step("damper placement")
+    placement_lines, placement = _placement_section(structure, modes, out)
+    lines += placement_lines
+    steps.step("Monte Carlo")
+    monte_carlo_data = None
+    if monte_carlo:
+        mc_lines, monte_carlo_data = _monte_carlo_section(out, monte_carlo)
+        lines += mc_lines
+    else:
+        lines += ["", "## 14. Monte Carlo of the reconstruction (beyond the report)", "",
+                  "Not run (`cemsim reproduce --monte-carlo 0`)."]
     steps.step("pictures")
     picture = None
     try:
@@ -723,6 +869,7 @@ def reproduce(out="reproduction", progress=True, model=None):
         "table_2_1": [m.as_dict() for m in matches], "table_4_7": energy, "damping": damping, "crosscheck": check,
         "openloop": openloop, "controllers": design, "lvf_design": lvf_design, "tuned_weights": tuned,
         "time_domain": time_domain, "whatif_groups": whatif, "parameter_sensitivity": sensitivity,
+        "damper_placement": placement, "monte_carlo": monte_carlo_data,
         "seconds": elapsed,
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
