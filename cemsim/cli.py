@@ -1170,7 +1170,8 @@ def _sweep(args):
         return 0
     rate = f", {run.cases_per_s:.2f} cases/s" if run.run else ""
     print(f"Sweep {run.name!r}: {run.total} cases, {run.skipped} already in {run.database}, {run.run} run "
-          f"({run.failed} failed) on {run.backend} in {run.wall_s:.1f} s{rate}")
+          f"({run.failed} failed) on {run.backend} in {run.wall_s:.1f} s{rate}"
+          + (f"; {run.lost} lost with their worker (run again to retry them)" if run.lost else ""))
     if args.summary:
         print(sw.summary_table(out["summary"]))
     if args.plot:

@@ -675,8 +675,14 @@ def _monte_carlo_section(out, cases, progress=None):
             f.unlink()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     workers = min(cores, int(cases))
-    with _dask_client(argparse.Namespace(workers=workers if workers > 1 else 0, scheduler=None)) as client:
-        run = run_sweep(spec, db, client=client, progress=False)
+    try:
+        with _dask_client(argparse.Namespace(workers=workers if workers > 1 else 0, scheduler=None)) as client:
+            run = run_sweep(spec, db, client=client, progress=False)
+    except CemsimError as exc:  # no dask.distributed: the same cases in this process
+        if "dask" not in str(exc):
+            raise
+        workers = 1
+        run = run_sweep(spec, db, progress=False)
     summary = summarize(db)
     metrics = summary["metrics"]
     n_params = len(spec.parameters)
@@ -685,7 +691,8 @@ def _monte_carlo_section(out, cases, progress=None):
              "of the model file drawn lognormal about their values within their bounds (`examples/sweeps/"
              "reconstruction_mc.toml` says which and why; the values the report states are held), each rebuilt, its "
              "modes matched to Table 2.1 by name, and H2/LQG A1.4 (printed weights) re-synthesized on it and closed "
-             f"on its evaluation plant: `cemsim sweep` on a local dask cluster ({run.backend}, {workers} workers, "
+             f"on its evaluation plant: `cemsim sweep` ({'a local dask cluster, ' if run.backend != 'serial' else ''}"
+             f"{run.backend}, {workers} worker{'s' if workers > 1 else ''}, "
              f"{run.cases_per_s:.2f} models/s, {run.wall_s:.0f} s; the cases in [{db.name}]({db.name})). "
              "'at' is the share of the models at or below the report's value: near 0 or 100 % the report's value "
              "lies outside what this reconstruction allows.", "",

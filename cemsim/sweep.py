@@ -551,8 +551,9 @@ def metric_names(spec, definition=None):
 
 def run_case(base, case):
     """Evaluate one case: a dict ``{"case_id", "status" ("done" or "failed"), "error", "results" {metric: value},
-    "wall_s", "cpu_s", "worker"}``. A case whose model or controller cannot be built (a cemsim error) is
-    ``failed`` with the message; anything else raises."""
+    "wall_s", "cpu_s", "worker"}``. A case whose model or controller cannot be built or solved (a cemsim error, a
+    numerical error of numpy/scipy) is ``failed`` with the message, and stored as such (a restart does not retry it);
+    anything else raises."""
     import os
     import socket
 
@@ -563,8 +564,8 @@ def run_case(base, case):
         with single_thread_blas():
             results = _evaluate(base, case)
         status, error = "done", None
-    except CemsimError as exc:
-        results, status, error = {}, "failed", str(exc)
+    except (CemsimError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # the case's model, not a bug
+        results, status, error = {}, "failed", f"{type(exc).__name__}: {exc}"
     return {"case_id": case.case_id, "status": status, "error": error, "results": results,
             "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
             "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -808,6 +809,7 @@ class SweepRun:
     backend: str
     wall_s: float
     cases_per_s: float
+    lost: int = 0  # cases whose worker died (not stored: a restart runs them)
 
     def as_dict(self):
         return dict(self.__dict__)
@@ -847,7 +849,7 @@ def run_sweep(spec, out, *, client=None, progress=True, limit=None):
         if limit is not None:
             pending = pending[:max(0, int(limit))]
         t0 = time.perf_counter()
-        failed = 0
+        failed = lost = 0
         bar = tqdm(total=len(cases), initial=skipped, desc=f"sweep {spec.name}", unit="case", file=sys.stderr,
                    disable=not progress, leave=False)
         backend = "serial" if client is None else str(client.scheduler.address)
@@ -861,13 +863,17 @@ def run_sweep(spec, out, *, client=None, progress=True, limit=None):
                     failed += outcome["status"] == "failed"
                     bar.update(1)
             else:
-                from distributed import as_completed
+                from distributed import KilledWorker, as_completed
 
                 shared = client.scatter(base, broadcast=True)
                 futures = client.map(run_case, [shared] * len(pending), pending, pure=False)
                 try:
                     for fut in as_completed(futures):
-                        outcome = fut.result()
+                        try:
+                            outcome = fut.result()
+                        except KilledWorker:  # the case took its worker down (each time it was tried): not stored
+                            lost += 1
+                            continue
                         store.add(by_id[outcome["case_id"]], spec.seed, outcome)
                         failed += outcome["status"] == "failed"
                         bar.update(1)
@@ -875,8 +881,9 @@ def run_sweep(spec, out, *, client=None, progress=True, limit=None):
                     client.cancel(futures)
         bar.close()
         wall = time.perf_counter() - t0
-        return SweepRun(spec.name, str(out), len(cases), skipped, len(pending), failed, backend, wall,
-                        len(pending) / wall if pending and wall > 0 else math.nan)
+        ran = len(pending) - lost
+        return SweepRun(spec.name, str(out), len(cases), skipped, ran, failed, backend, wall,
+                        ran / wall if ran and wall > 0 else math.nan, lost)
     finally:
         store.close()
 
