@@ -46,7 +46,8 @@ def reproduction(tmp_path_factory):
     from cemsim.cli import main
 
     out = tmp_path_factory.mktemp("reproduction")
-    assert main(["reproduce", "--out", str(out), "--json"]) == 0
+    # the reconstruction Monte Carlo with 40 cases, not the default 200 (~25 s of the suite, not ~2 min)
+    assert main(["reproduce", "--out", str(out), "--json", "--monte-carlo", "40"]) == 0
     return out
 
 

@@ -60,6 +60,40 @@ def test_reproduce_writes_report_results_and_picture(reproduction):
     assert (reproduction / "modes.html").stat().st_size > 100_000 and "(modes.html)" in report
 
 
+def test_reproduce_places_dampers_and_runs_the_monte_carlo(reproduction):
+    import sqlite3
+
+    import numpy as np
+
+    from cemsim.damping.data import load_layout
+
+    report = (reproduction / "report.md").read_text()
+    results = json.loads((reproduction / "results.json").read_text())
+    placement = results["damper_placement"]
+    assert "## 13. Damper placement" in report and placement["requirements_met"] is True
+    assert placement["dampers"] < 60 and f"{placement['dampers']} dampers" in report
+    layout = load_layout(reproduction / "optimized_layout.toml")
+    assert [list(m) for m in layout.members] == placement["layout"]["members"]
+    for m in placement["modes"]:  # Table 4.16's requirement met by the banded MSE and by the exact check
+        assert m["total_damping_pct"] >= m["required_pct"] and m["exact_total_pct"] >= m["required_pct"]
+    mc = results["monte_carlo"]
+    assert "## 14. Monte Carlo of the reconstruction" in report and (reproduction / "monte_carlo.png").exists()
+    con = sqlite3.connect(reproduction / "monte_carlo.sqlite")
+    try:
+        ids = [r[0] for r in con.execute("SELECT case_id FROM cases")]
+        y = [r[0] for r in con.execute('SELECT "m_controller_reduction_y" FROM cases WHERE status = \'done\'')]
+    finally:
+        con.close()
+    assert len(ids) == len(set(ids)) == mc["run"]["total"] == mc["summary"]["cases"] >= 40
+    assert mc["run"]["backend"].startswith("tcp://127.0.0.1:")  # a local cluster on loopback
+    s = mc["summary"]["metrics"]["controller_reduction_y"]
+    assert s["quantiles"]["50"] == pytest.approx(float(np.median([v for v in y if v is not None])), rel=1e-12)
+    assert f"{100 * s['quantiles']['50']:.1f} %" in report
+    # the nominal model's A1.4 (section 7) lies among the perturbed models'
+    a14 = results["controllers"]["h2-a1.4"]["reduction"]["average_y"]
+    assert s["min"] <= a14 <= s["max"]
+
+
 def test_plot_model_cli(tmp_path, capsys):
     out = tmp_path / "m.png"
     assert main(["plot", "model", "--out", str(out)]) == 0
