@@ -222,7 +222,10 @@ class Reanalysis:
 
 def _evaluate_trial(reanalysis, objective, chosen):
     """One layout's objective value (a module-level function, for dask)."""
-    return objective(reanalysis, chosen)
+    from cemsim.control.evaluate import single_thread_blas
+
+    with single_thread_blas():
+        return objective(reanalysis, chosen)
 
 
 class _RequiredDamping:
@@ -476,6 +479,15 @@ def optimize_placement(structure=None, *, objective="required-damping", modes=No
     -------
     PlacementResult
     """
+    from cemsim.control.evaluate import single_thread_blas
+
+    with single_thread_blas():  # small dense problems: one BLAS thread
+        return _optimize(structure, objective, modes, required, budget, type_budget, properties, temperature_F,
+                         controller, resynthesize, client, progress, name, exact, max_rounds, top)
+
+
+def _optimize(structure, objective, modes, required, budget, type_budget, properties, temperature_F, controller,
+              resynthesize, client, progress, name, exact, max_rounds, top):
     from cemsim.damping.data import DamperLayout, load_bands, load_layout
     from cemsim.damping.study import _properties
     from cemsim.modal import solve_modes

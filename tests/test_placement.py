@@ -99,6 +99,19 @@ def test_placement_meets_its_requirements_with_few_dampers(cem_structure, cem_mo
     json.dumps(data)
 
 
+def test_the_los_objective_agrees_with_the_full_route(cem_structure, cem_modes):
+    """Two dampers for the least open-loop LOS: the reanalysed LOS of the found layout is the one of the full banded
+    MSE plant (cemsim openloop --damped), and it is below the undamped plant's."""
+    from cemsim.openloop import KEYS, open_loop_rms
+
+    result = optimize_placement(cem_structure, modes=cem_modes, objective="los", budget=2, progress=False)
+    assert len(result.layout.members) == 2 and result.requirements_met is None
+    full = open_loop_rms(cem_structure, modes=cem_modes, damped=result.layout)
+    ratio = np.mean([full["damped"]["rms_arcsec"][k] / full["rms_arcsec"][k] for k in KEYS])
+    assert result.los["optimized"] == pytest.approx(ratio, rel=5e-3)
+    assert ratio < 0.97 and result.los["phase2_60"] < ratio  # 60 dampers do more than two
+
+
 def test_layout_files_round_trip(tmp_path):
     layout = DamperLayout("odd \"name\"", "a\nb", "test", "", ((3, "a"), (4, "a"), (5, "b"), (9, "b"), (10, "b")),
                           (("first", (3, 4, 5)), ("second", (9,))))
