@@ -23,12 +23,13 @@ free candidate where that raises the least margin (or lowers the LOS), until not
 Cheap reanalysis (:class:`Reanalysis`): every layout is solved in one Ritz basis of the undamped modes (below
 30 Hz) and the static correction vectors K^-1 b_c of every candidate strut (b_c: a unit pair of forces along it),
 so that a layout's band eigenproblem is a dense problem of (modes + its dampers) unknowns; the basis spans the
-local flexibility that a softer damper strut adds, and on phase2_60 it gives the banded MSE frequencies within
-2e-4 and the added damping within 3e-3 relative (the rest is the static re-equilibration that
-:meth:`~cemsim.structure.model.StructuralModel.with_member_stiffness` adds). The final layout is checked by the
-full banded MSE (:func:`cemsim.damping.mse.banded_mse`) and the exact complex-mode check
-(:func:`cemsim.damping.complex_modes.exact_damping`); the search repeats with raised targets where either falls
-short of a requirement.
+local flexibility that a softer damper strut adds, and on phase2_60 it gives the banded MSE frequencies of the
+Table 2.1 modes within 7e-4 and their added damping within 3e-3 relative (the rest is mostly the static
+re-equilibration that :meth:`~cemsim.structure.model.StructuralModel.with_member_stiffness` adds); the undamped
+modes alone (74 below 30 Hz, or 224 below 300 Hz) gave up to 4 % higher frequencies and up to 2.4 times less added
+damping. The final layout is checked by the full banded MSE (:func:`cemsim.damping.mse.banded_mse`) and the exact
+complex-mode check (:func:`cemsim.damping.complex_modes.exact_damping`); the search repeats with raised targets where
+either falls short of a requirement.
 """
 
 from __future__ import annotations
