@@ -631,7 +631,7 @@ def _placement_section(structure, modes, out):
                         header=[f"Written by cemsim reproduce (cemsim optimize): {result.message}"])
     ref = {m["report_mode"]: m for m in result.reference["modes"]}
     by = result.layout.count_by_type()
-    lines = ["", "## 13. Damper placement optimized for Table 4.16's requirements (beyond the report)", "",
+    lines = ["", "## 15. Damper placement optimized for Table 4.16's requirements (beyond the report)", "",
              "The report chose its 60 damped struts by hand from strain-energy tables (§4.3.5). `cemsim optimize` "
              "places dampers on the longerons and face diagonals of the main truss, laser tower and reflector truss "
              "(a longeron damper on a 10-in longeron, the diagonal damper on a 14.1-in diagonal; at most "
@@ -686,7 +686,7 @@ def _monte_carlo_section(out, cases, progress=None):
     summary = summarize(db)
     metrics = summary["metrics"]
     n_params = len(spec.parameters)
-    lines = ["", "## 14. Monte Carlo of the reconstruction (beyond the report)", "",
+    lines = ["", "## 16. Monte Carlo of the reconstruction (beyond the report)", "",
              f"{summary['done']} models ({summary['failed']} failed) with the {n_params} tuned and assumed parameters "
              "of the model file drawn lognormal about their values within their bounds (`examples/sweeps/"
              "reconstruction_mc.toml` says which and why; the values the report states are held), each rebuilt, its "
@@ -837,7 +837,7 @@ def reproduce(out="reproduction", progress=True, model=None, monte_carlo=200):
         mc_lines, monte_carlo_data = _monte_carlo_section(out, monte_carlo)
         lines += mc_lines
     else:
-        lines += ["", "## 14. Monte Carlo of the reconstruction (beyond the report)", "",
+        lines += ["", "## 16. Monte Carlo of the reconstruction (beyond the report)", "",
                   "Not run (`cemsim reproduce --monte-carlo 0`)."]
     steps.step("pictures")
     picture = None

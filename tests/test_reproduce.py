@@ -70,14 +70,14 @@ def test_reproduce_places_dampers_and_runs_the_monte_carlo(reproduction):
     report = (reproduction / "report.md").read_text()
     results = json.loads((reproduction / "results.json").read_text())
     placement = results["damper_placement"]
-    assert "## 13. Damper placement" in report and placement["requirements_met"] is True
+    assert "## 15. Damper placement" in report and placement["requirements_met"] is True
     assert placement["dampers"] < 60 and f"{placement['dampers']} dampers" in report
     layout = load_layout(reproduction / "optimized_layout.toml")
     assert [list(m) for m in layout.members] == placement["layout"]["members"]
     for m in placement["modes"]:  # Table 4.16's requirement met by the banded MSE and by the exact check
         assert m["total_damping_pct"] >= m["required_pct"] and m["exact_total_pct"] >= m["required_pct"]
     mc = results["monte_carlo"]
-    assert "## 14. Monte Carlo of the reconstruction" in report and (reproduction / "monte_carlo.png").exists()
+    assert "## 16. Monte Carlo of the reconstruction" in report and (reproduction / "monte_carlo.png").exists()
     con = sqlite3.connect(reproduction / "monte_carlo.sqlite")
     try:
         ids = [r[0] for r in con.execute("SELECT case_id FROM cases")]
