@@ -713,6 +713,7 @@ class ResultStore:
                 "parameters TEXT NOT NULL, results TEXT NOT NULL, wall_s REAL, cpu_s REAL, worker TEXT, "
                 f"finished_at TEXT NOT NULL{', ' + cols if cols else ''})")
             for k, v in (("name", spec.name), ("description", spec.description), ("spec_path", spec.path),
+                         ("model", spec.model),
                          ("study_key", key), ("parameters", params), ("metrics", metrics),
                          ("units", _units(spec, definition)), ("created", time.strftime("%Y-%m-%d %H:%M:%S"))):
                 self.db.execute("INSERT INTO meta VALUES (?, ?)", (k, json.dumps(v)))
@@ -904,8 +905,8 @@ def report_values(meta):
     compute = key.get("compute", {})
     out = {}
     metrics = set(meta.get("metrics", []))
-    try:
-        definition = load_model(meta.get("study_key", {}).get("model"))
+    try:  # the spec's model (a name or a file), else the model of that name
+        definition = load_model(meta.get("model") or key.get("model"))
         refs = {int(r["index"]): r for r in definition.extras.get("reference_modes", [])}
     except CemsimError:
         refs = {}
