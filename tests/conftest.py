@@ -61,7 +61,8 @@ def reproduction(tmp_path_factory):
             pytest.fail(f"CEMSIM_REPRODUCTION={given}: no results.json there (not a `cemsim reproduce` folder)")
         return Path(given)
     out = tmp_path_factory.mktemp("reproduction")
-    assert main(["reproduce", "--out", str(out), "--json"]) == 0
+    # the reconstruction Monte Carlo with 40 cases, not the default 200 (~25 s of the suite, not ~2 min)
+    assert main(["reproduce", "--out", str(out), "--json", "--monte-carlo", "40"]) == 0
     return out
 
 
