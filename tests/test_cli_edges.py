@@ -69,7 +69,7 @@ def test_crosscheck_runs_the_frequency_check_without_the_flag(monkeypatch, cem_s
     for argv in (["crosscheck", "--damped", "none"], ["crosscheck", "--frequency", "--damped", "none"]):
         code, out, err = run_cli(argv, capsys)
         assert code == 0 and "max peak error 0.100 % (acceptance 2 %: ok)" in out, (argv, err)
-    assert calls == [{}, {}]  # the undamped check, once per run
+    assert [set(c) - {"progress"} for c in calls] == [set(), set()]  # the undamped check, once per run
 
 
 def _help(command):
@@ -94,9 +94,11 @@ def test_view_and_plot_help_say_which_options_apply_to_which_target():
     assert view["options of both targets (view modes, view model)"] == ["--model", "--out", "--cables"]
     assert view["options of `view modes` only"] == ["--modes", "--scale", "--frames", "--fmax"]
     plot = _groups(_help("plot"))
-    assert plot["options of every target (plot model, plot frf, plot sigma)"] == ["--model", "--out"]
-    assert plot["options of `plot frf` and `plot sigma`"] == ["--damped", "--ids", "--fmin", "--fmax"]
+    assert plot["options of every target (plot model, plot frf, plot sigma, plot mac)"] == ["--model", "--out"]
+    assert plot["options of `plot frf` and `plot sigma` (--damped and --fmax: `plot mac` too)"] == [
+        "--damped", "--ids", "--fmin", "--fmax"]
     assert plot["options of `plot frf` only"] == ["--pairs"]
+    assert plot["options of `plot mac` only"] == ["--versus", "--dofs"]
     simulate = _help("simulate")
     assert "random, frf, cpot: random generator seed" in " ".join(simulate.split())
 

@@ -746,7 +746,8 @@ def read_bdf(path):
     from cemsim.structure.extras import check_extras
     from cemsim.structure.schema import _Context
 
-    check_extras(_Context(file), {k: v for k, v in extras.items() if k != "raw"}, {m.group for m in members})
+    check_extras(_Context(file), {k: v for k, v in extras.items() if k != "raw"}, {m.group for m in members},
+                 {p.name: p.attach for p in payloads})
     return definition
 
 
