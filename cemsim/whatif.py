@@ -33,6 +33,11 @@ __all__ = ["Case", "ScaledProperties", "WhatIfResult", "group_cases", "loss_fact
 DOMINANT = (7, 8, 9, 10, 11, 20, 21, 22, 23)
 
 
+#: Largest factor on a loss factor or a stiffness (the measured loss factors are 0.19-0.44: x100 is far beyond any
+#: viscoelastic material).
+MAX_SCALE = 100.0
+
+
 class ScaledProperties:
     """A damper property source with the loss factor and the stiffness of another one scaled (what-if).
 
@@ -46,8 +51,8 @@ class ScaledProperties:
 
     def __init__(self, base, loss=1.0, stiffness=1.0):
         for name, v in (("loss", loss), ("stiffness", stiffness)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise CemsimError(f"{name} factor must be a positive number, got {v!r}")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= MAX_SCALE):
+                raise CemsimError(f"{name} factor must be a positive number at most {MAX_SCALE:g}, got {v!r}")
         self.base, self.loss, self.stiffness = base, float(loss), float(stiffness)
         self.name = f"{base.name}, eta x{self.loss:g}, k x{self.stiffness:g}"
 

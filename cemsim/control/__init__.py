@@ -38,7 +38,8 @@ __all__ = [
     "CONTROLLER_DIR", "Controller", "FilterSpec", "H2Spec", "REPORT_FILTERS", "REPORT_FILTER_SPECS", "SynthesisError",
     "SynthesisModel", "WeightError", "check_synthesis_conditions", "check_weight", "closed_loop", "design_h2",
     "diagonal_weight", "discretize", "first_order_rolloff", "h2_cost", "h2_synthesis", "load_h2_spec",
-    "lqg_synthesis", "second_order_rolloff", "synthesis_model", "weight_channel",
+    "lqg_synthesis", "second_order_rolloff", "synthesis_model", "weight_channel", "build_controller",
+    "controller_kind", "load_spec",
 ]
 
 
@@ -53,6 +54,16 @@ def controller_kind(name_or_path):
     if kind not in ("h2", "lvf"):
         raise ModelFileError(path, "controller.kind", f"must be 'h2' or 'lvf', not {kind!r}")
     return kind
+
+
+def load_spec(name_or_path):
+    """The checked specification of a controller file (:class:`H2Spec` or :class:`~cemsim.control.lvf.LvfSpec`):
+    every key and value of the file is checked, without building anything (a bad file fails before the model)."""
+    if controller_kind(name_or_path) == "lvf":
+        from cemsim.control.lvf import load_lvf_spec
+
+        return load_lvf_spec(name_or_path)
+    return load_h2_spec(name_or_path)
 
 
 def build_controller(name_or_path, modes, tuned=False):

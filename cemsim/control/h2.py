@@ -34,9 +34,17 @@ from pathlib import Path
 
 import numpy as np
 
-from cemsim.control.specfile import CONTROLLER_DIR, number, pseudo_integrator_entry, read_controller, unknown_keys
+from cemsim.control.specfile import (
+    CONTROLLER_DIR,
+    number,
+    pseudo_integrator_entry,
+    read_controller,
+    sample_rate,
+    unknown_keys,
+)
 from cemsim.control.weights import FilterSpec, WeightError, diagonal_weight, weight_channel
-from cemsim.errors import CemsimError, ModelFileError
+from cemsim.errors import CemsimError, ModelFileError, naming
+from cemsim.io.checks import boolean, integer, text
 
 __all__ = ["Controller", "H2Spec", "SynthesisError", "SynthesisModel", "check_synthesis_conditions",
            "closed_loop", "design_h2", "h2_synthesis", "load_h2_spec", "lqg_synthesis", "synthesis_model",
@@ -52,7 +60,7 @@ class SynthesisError(CemsimError, ValueError):
 
     def __init__(self, violations):
         self.violations = list(violations)
-        super().__init__("H2 synthesis not possible:\n  - " + "\n  - ".join(self.violations))
+        super().__init__("H2 synthesis not possible: " + "; ".join(self.violations))
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -591,7 +599,18 @@ def discretize(sys, sample_rate_hz=SAMPLE_RATE_HZ, method="tustin"):
 
     if method not in ("tustin", "zoh"):
         raise CemsimError(f"discretization method must be 'tustin' or 'zoh', not {method!r}")
-    d = control.sample_system(sys, 1.0 / float(sample_rate_hz), method=method)
+    if not (np.all(np.isfinite(sys.A)) and np.all(np.isfinite(sys.B)) and np.all(np.isfinite(sys.C))
+            and np.all(np.isfinite(sys.D))):
+        raise CemsimError(f"controller {sys.name}: its state-space matrices hold non-finite values")
+    try:
+        with np.errstate(all="ignore"):
+            d = control.sample_system(sys, 1.0 / float(sample_rate_hz), method=method)
+    except (ValueError, np.linalg.LinAlgError, ArithmeticError) as exc:  # python-control / scipy
+        raise CemsimError(f"controller {sys.name}: discretization at {float(sample_rate_hz):g} Hz ({method}) "
+                          f"failed: {' '.join(str(exc).split())}") from None
+    if not all(np.all(np.isfinite(m)) for m in (d.A, d.B, d.C, d.D)):
+        raise CemsimError(f"controller {sys.name}: discretization at {float(sample_rate_hz):g} Hz ({method}) gives "
+                          "non-finite matrices")
     return control.ss(d.A, d.B, d.C, d.D, d.dt, inputs=list(sys.input_labels), outputs=list(sys.output_labels),
                       name=f"{sys.name}_d")
 
@@ -691,12 +710,15 @@ _WEIGHT_KEYS = ("z_los", "w_xi", "w_u", "z_xi", "w_y", "z_u")
 
 _unknown = unknown_keys
 _number = number
+#: Largest gain of a weight channel (the report's weights are 0.1-350): beyond it the Riccati equations of the
+#: synthesis lose their precision long before they overflow.
+MAX_WEIGHT_GAIN = 1e8
 
 
 def _parse_entry(entry, filters, file, key):
     """A weight channel: a number, or a string "gain filter filter ..." (e.g. "10.5 f2a f1")."""
     if isinstance(entry, (int, float)) and not isinstance(entry, bool):
-        gain = _number(entry, file, key)
+        gain = _number(entry, file, key, maximum=MAX_WEIGHT_GAIN)
         if gain < 0:
             raise ModelFileError(file, key, f"a weight's gain must be >= 0, got {entry!r}")
         return (gain, ())
@@ -710,6 +732,8 @@ def _parse_entry(entry, filters, file, key):
             raise ModelFileError(file, key, f"a weight entry starts with its gain, got {entry!r}") from None
         if not (math.isfinite(gain) and gain >= 0):
             raise ModelFileError(file, key, f"a weight's gain must be a finite number >= 0, got {parts[0]!r}")
+        if gain > MAX_WEIGHT_GAIN:
+            raise ModelFileError(file, key, f"a weight's gain must be at most {MAX_WEIGHT_GAIN:g}, got {parts[0]!r}")
         for f in parts[1:]:
             if f not in filters:
                 raise ModelFileError(file, key, f"unknown filter {f!r} (defined: {', '.join(sorted(filters))})")
@@ -735,7 +759,8 @@ def load_h2_spec(name_or_path):
     dm = raw.get("design_model", {})
     _unknown(dm, _DESIGN_KEYS, file, "design_model.")
     keep = dm.get("keep_modes", list(range(1, 10)))
-    if not (isinstance(keep, list) and keep and all(isinstance(k, int) and k >= 1 for k in keep)):
+    if not (isinstance(keep, list) and keep and len(keep) <= 10_000
+            and all(isinstance(k, int) and not isinstance(k, bool) and 1 <= k <= 10_000 for k in keep)):
         raise ModelFileError(file, "design_model.keep_modes", f"must be a list of mode numbers >= 1, got {keep!r}")
     if len(set(keep)) != len(keep):
         raise ModelFileError(file, "design_model.keep_modes", f"lists a mode twice: {keep!r}")
@@ -777,6 +802,8 @@ def load_h2_spec(name_or_path):
     if method not in ("tustin", "zoh"):
         raise ModelFileError(file, "design_model.discretization", f"'tustin' or 'zoh', got {method!r}")
     filters = {}
+    if not isinstance(raw.get("filters", {}), dict):
+        raise ModelFileError(file, "filters", "must be a table of filters [filters.NAME]")
     for fname, ftab in raw.get("filters", {}).items():
         if not isinstance(ftab, dict):
             raise ModelFileError(file, f"filters.{fname}", "must be a table")
@@ -785,11 +812,11 @@ def load_h2_spec(name_or_path):
         for k in ("zero_hz", "pole_hz"):
             if k not in ftab:
                 raise ModelFileError(file, f"filters.{fname}.{k}", "missing")
-            vals[k] = _number(ftab[k], file, f"filters.{fname}.{k}", positive=True)
+            vals[k] = _number(ftab[k], file, f"filters.{fname}.{k}", positive=True, maximum=1e6)
         for k in ("zero_zeta", "pole_zeta"):
             if k in ftab:
-                vals[k] = _number(ftab[k], file, f"filters.{fname}.{k}")
-        vals["dc_gain"] = _number(ftab.get("dc_gain", 1.0), file, f"filters.{fname}.dc_gain")
+                vals[k] = _number(ftab[k], file, f"filters.{fname}.{k}", maximum=1e3)
+        vals["dc_gain"] = _number(ftab.get("dc_gain", 1.0), file, f"filters.{fname}.dc_gain", maximum=MAX_WEIGHT_GAIN)
         spec = FilterSpec(fname, **vals)
         try:
             spec.transfer_function()
@@ -821,7 +848,7 @@ def load_h2_spec(name_or_path):
     _unknown(req, _REQUIREMENT_KEYS, file, "requirements.")
     rolloff_from = req.get("rolloff_from_hz")
     if rolloff_from is not None:
-        rolloff_from = _number(rolloff_from, file, "requirements.rolloff_from_hz", positive=True)
+        rolloff_from = _number(rolloff_from, file, "requirements.rolloff_from_hz", positive=True, maximum=1e6)
     if feedback == "accel" and any(g != 0.0 for g, _ in (weights["w_xi"] if isinstance(weights["w_xi"], list)
                                                           else [weights["w_xi"]])):
         raise ModelFileError(file, "weights.w_xi", "modal disturbances with acceleration feedback are not supported: "
@@ -835,19 +862,19 @@ def load_h2_spec(name_or_path):
         if not isinstance(fac, dict) or not fac:
             raise ModelFileError(file, "tuned.factors", "a table of weight-group factors, e.g. {z_los = 1.2}")
         _unknown(fac, set(_WEIGHT_KEYS), file, "tuned.factors.")
-        tuned_factors = {g: _number(v, file, f"tuned.factors.{g}", positive=True) for g, v in fac.items()}
+        tuned_factors = {g: _number(v, file, f"tuned.factors.{g}", positive=True, maximum=1e6) for g, v in fac.items()}
         tuned_model, tuned_source = tuned.get("model"), tuned.get("source")
         if not isinstance(tuned_model, str) or not tuned_model:
             raise ModelFileError(file, "tuned.model", "name the structural model the factors were tuned on")
-        tuned_source = str(tuned_source or "")
-    max_states = ctl.get("max_states", 60)
-    if not isinstance(max_states, int) or max_states < 1:
-        raise ModelFileError(file, "controller.max_states", f"must be a positive integer, got {max_states!r}")
+        tuned_source = text(tuned_source or "", file, "tuned.source")
+    max_states = integer(ctl.get("max_states", 60), file, "controller.max_states", minimum=1, maximum=10_000)
     return H2Spec(
-        name=str(ctl.get("name", Path(file).stem)), description=str(ctl.get("description", "")),
-        source=str(ctl.get("source", "")), keep_modes=tuple(keep), identified=bool(dm.get("identified", True)),
+        name=text(ctl.get("name", Path(file).stem), file, "controller.name", nonempty=True),
+        description=text(ctl.get("description", ""), file, "controller.description"),
+        source=text(ctl.get("source", ""), file, "controller.source"), keep_modes=tuple(keep),
+        identified=boolean(dm.get("identified", True), file, "design_model.identified"),
         plant=plant, feedback=feedback,
-        sample_rate_hz=_number(dm.get("sample_rate_hz", SAMPLE_RATE_HZ), file, "design_model.sample_rate_hz", True),
+        sample_rate_hz=sample_rate(dm.get("sample_rate_hz", SAMPLE_RATE_HZ), file, "design_model.sample_rate_hz"),
         discretization=method, filters=filters, weights=weights, max_states=max_states, file=file,
         pseudo_integrator=pi, inner_loop=inner, layout=layout, rolloff_from_hz=rolloff_from,
         tuned_factors=tuned_factors, tuned_model=tuned_model, tuned_source=tuned_source)
@@ -875,6 +902,15 @@ def design_h2(spec, modes=None, design_plant=None):
     """
     if not isinstance(spec, H2Spec):
         spec = load_h2_spec(spec)
+    try:
+        return _design_h2(spec, modes, design_plant)
+    except CemsimError as exc:  # errors after loading name the specification they come from
+        raise naming(exc, spec.file) from None
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:  # numpy, scipy, slycot, python-control
+        raise naming(SynthesisError([f"{type(exc).__name__}: {' '.join(str(exc).split())}"]), spec.file) from None
+
+
+def _design_h2(spec, modes, design_plant):
     if design_plant is None:
         design_plant = _design_plant(spec, modes)
     filters = spec.filter_tfs()

@@ -47,8 +47,16 @@ from pathlib import Path
 import numpy as np
 
 from cemsim.control.h2 import SAMPLE_RATE_HZ, Controller, discretize
-from cemsim.control.specfile import controller_path, number, pseudo_integrator_entry, read_controller, unknown_keys
-from cemsim.errors import ModelFileError
+from cemsim.control.specfile import (
+    controller_path,
+    number,
+    pseudo_integrator_entry,
+    read_controller,
+    sample_rate,
+    unknown_keys,
+)
+from cemsim.errors import CemsimError, ModelFileError, naming
+from cemsim.io.checks import text
 
 __all__ = ["LvfSpec", "REPORT_LVF", "load_lvf_spec", "lvf_controller", "pseudo_integrator"]
 
@@ -141,6 +149,8 @@ GAIN_UNITS = "V/(in/s)"
 _unknown = unknown_keys
 _number = number
 _resolve = controller_path
+#: Largest LVF gain (V/(in/s)); Table 3.4's are 0-0.82.
+MAX_GAIN = 1e6
 
 
 def load_lvf_spec(name_or_path):
@@ -177,20 +187,23 @@ def load_lvf_spec(name_or_path):
     values = gt.get("values")
     if not isinstance(values, list) or len(values) != N_LOOPS:
         raise ModelFileError(file, "gains.values", f"must be a list of {N_LOOPS} gains, got {values!r}")
-    gains = tuple(_number(v, file, f"gains.values[{i}]", nonnegative=True) for i, v in enumerate(values))
+    gains = tuple(_number(v, file, f"gains.values[{i}]", nonnegative=True, maximum=MAX_GAIN)
+                  for i, v in enumerate(values))
     pt = raw.get("pseudo_integrator")
     order, break_hz, zeta = pseudo_integrator_entry(pt, file, _PI_KEYS)
     flown = pt.get("flown_break_hz")
     if flown is not None:
-        flown = _number(flown, file, "pseudo_integrator.flown_break_hz", positive=True)
+        flown = _number(flown, file, "pseudo_integrator.flown_break_hz", positive=True, maximum=1e3)
     impl = raw.get("implementation", {})
     _unknown(impl, _IMPL_KEYS, file, "implementation.")
     method = impl.get("discretization", "tustin")
     if method not in ("tustin", "zoh"):
         raise ModelFileError(file, "implementation.discretization", f"'tustin' or 'zoh', got {method!r}")
-    rate = _number(impl.get("sample_rate_hz", SAMPLE_RATE_HZ), file, "implementation.sample_rate_hz", positive=True)
-    return LvfSpec(name=str(ctl.get("name", Path(file).stem)), description=str(ctl.get("description", "")),
-                   source=str(ctl.get("source", "")), gains=gains, gains_source=str(gt.get("source", "")),
+    rate = sample_rate(impl.get("sample_rate_hz", SAMPLE_RATE_HZ), file, "implementation.sample_rate_hz")
+    return LvfSpec(name=text(ctl.get("name", Path(file).stem), file, "controller.name", nonempty=True),
+                   description=text(ctl.get("description", ""), file, "controller.description"),
+                   source=text(ctl.get("source", ""), file, "controller.source"), gains=gains,
+                   gains_source=text(gt.get("source", ""), file, "gains.source"),
                    order=int(order), break_hz=break_hz, zeta=zeta, flown_break_hz=flown, sample_rate_hz=rate,
                    discretization=method, file=file)
 
@@ -256,5 +269,8 @@ def lvf_controller(spec, *, min_gain=0.0):
     states = [f"{s}{i + 1}" for i in range(N_LOOPS) for s in per_loop]
     sys = control.ss(A, B, C, D, inputs=inputs, outputs=outputs, states=states,
                      name=spec.name.replace(".", "_").replace("-", "_"))
-    return Controller(spec.name, sys, discretize(sys, spec.sample_rate_hz, spec.discretization),
-                      spec.sample_rate_hz, spec.discretization, role="lac")
+    try:
+        discrete = discretize(sys, spec.sample_rate_hz, spec.discretization)
+    except CemsimError as exc:
+        raise naming(exc, spec.file) from None
+    return Controller(spec.name, sys, discrete, spec.sample_rate_hz, spec.discretization, role="lac")

@@ -12,16 +12,31 @@ whatever is wrong (:class:`~cemsim.errors.ModelFileError`).
 from __future__ import annotations
 
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
-from cemsim.errors import CemsimError, ModelFileError
+from cemsim.control.specfile import SAMPLE_RATE_RANGE_HZ
+from cemsim.errors import ModelFileError
+from cemsim.io.atomic import atomic_open
+from cemsim.io.files import check_regular
 
-__all__ = ["FORMAT_VERSION", "controller_from", "load_controller", "save_controller"]
+__all__ = ["FORMAT_VERSION", "MAX_ENTRY", "controller_from", "load_controller", "save_controller"]
 
 FORMAT_VERSION = 1
 _CONVENTION = "u = -(C x + D y) (negative feedback)"
+#: Limits of a saved controller file: its size, the members of the archive and their (uncompressed) sizes, the
+#: magnitude of a matrix entry (the shipped designs' largest is 1.2e3) and the number of states.
+MAX_FILE_BYTES = 256 * 1024 * 1024
+MAX_MEMBERS = 64
+MAX_MEMBER_BYTES = 64 * 1024 * 1024
+MAX_ENTRY = 1e12
+MAX_STATES = 5000
+#: What reading a damaged archive member raises: a bad CRC (BadZipFile), a truncated or object member
+#: (ValueError, EOFError), a corrupt deflate stream (zlib.error), an I/O error.
+_MEMBER_ERRORS = (zipfile.BadZipFile, ValueError, EOFError, zlib.error, OSError, NotImplementedError,
+                  RuntimeError)
 
 
 def save_controller(controller, path):
@@ -45,17 +60,19 @@ def save_controller(controller, path):
         convention=np.array(_CONVENTION), input_units=np.array("in/s^2 (accel_*), in/s (vel_*)"),
         output_units=np.array("V"),
     )
-    try:
-        with open(path, "wb") as fh:  # np.savez would append ".npz" to a path without it
-            np.savez(fh, **data)
-    except OSError as exc:
-        raise CemsimError(f"cannot write {path}: {exc}") from None
+    with atomic_open(path, "wb") as fh:  # np.savez would append ".npz" to a path without it
+        np.savez(fh, **data)
 
 
 def _array(npz, path, key, ndim=None):
     if key not in npz.files:
         raise ModelFileError(path, key, "missing (not a controller saved by `cemsim design --save`?)")
-    value = npz[key]
+    try:  # the members of an .npz are read (and their CRC checked) only here
+        value = npz[key]
+    except _MEMBER_ERRORS as exc:
+        raise ModelFileError(path, key, f"unreadable archive member ({' '.join(str(exc).split())})") from None
+    if not isinstance(value, np.ndarray):  # numpy returns the raw bytes of a member that is not a .npy array
+        raise ModelFileError(path, key, "archive member is not a numpy array (.npy)")
     if ndim is not None:
         if value.dtype.kind not in "fiu" or value.ndim != ndim:
             raise ModelFileError(path, key, f"must be a {ndim}-D numeric array, got {value.dtype} of shape "
@@ -63,6 +80,9 @@ def _array(npz, path, key, ndim=None):
         value = value.astype(float)
         if not np.all(np.isfinite(value)):
             raise ModelFileError(path, key, "holds non-finite values")
+        if value.size and np.abs(value).max() > MAX_ENTRY:
+            raise ModelFileError(path, key, f"holds entries beyond the sane magnitude {MAX_ENTRY:g} (largest "
+                                            f"{np.abs(value).max():.3g})")
     return value
 
 
@@ -71,6 +91,38 @@ def _text(npz, path, key):
     if value.ndim != 0 or value.dtype.kind not in "US":
         raise ModelFileError(path, key, "must be a text value")
     return str(value)
+
+
+def _names(npz, path, key):
+    """A 1-D array of distinct signal names."""
+    value = _array(npz, path, key)
+    if value.ndim != 1 or value.dtype.kind not in "US" or not value.size:
+        raise ModelFileError(path, key, f"must be a 1-D array of signal names, got {value.dtype} of shape "
+                                        f"{value.shape}")
+    names = [str(s) for s in value]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ModelFileError(path, key, f"names {', '.join(repeated)} more than once")
+    return names
+
+
+def _check_archive(path):
+    """Refuse an archive that is not a plain set of .npy members of bounded size (before numpy reads it)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+        raise ModelFileError(path, None, f"not a readable .npz file ({exc})") from None
+    names = [i.filename for i in infos]
+    if len(infos) > MAX_MEMBERS:
+        raise ModelFileError(path, None, f"holds {len(infos)} archive members, more than a saved controller's "
+                                         f"{MAX_MEMBERS}")
+    if len(set(names)) != len(names):
+        raise ModelFileError(path, None, "holds an archive member twice")
+    for info in infos:
+        if info.file_size > MAX_MEMBER_BYTES:
+            raise ModelFileError(path, info.filename.removesuffix(".npy"), f"archive member of "
+                                 f"{info.file_size / 2 ** 20:.0f} MiB, more than {MAX_MEMBER_BYTES / 2 ** 20:.0f} MiB")
 
 
 def load_controller(path):
@@ -92,31 +144,34 @@ def load_controller(path):
     from cemsim.control.h2 import Controller
 
     path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(path, None, "no such file")
+    check_regular(path, MAX_FILE_BYTES, "saved controller")  # missing, a folder, a FIFO, a device, too large
     if not zipfile.is_zipfile(path):  # numpy would read any other file as a pickle and advise allow_pickle
         raise ModelFileError(path, None, "not a readable .npz file (not a zip archive of arrays, as "
                                          "`cemsim design --save` writes)")
+    _check_archive(path)
     try:
         npz = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+    except _MEMBER_ERRORS as exc:
         raise ModelFileError(path, None, f"not a readable .npz file ({exc})") from None
     with npz:
         version = _array(npz, path, "cemsim_controller", 0)
-        if int(version) != FORMAT_VERSION:
-            raise ModelFileError(path, "cemsim_controller", f"format {int(version)} is not {FORMAT_VERSION}")
+        if version != FORMAT_VERSION:
+            raise ModelFileError(path, "cemsim_controller", f"format {float(version):g} is not {FORMAT_VERSION}")
         mats = {k: _array(npz, path, k, 2) for k in ("A", "B", "C", "D", "Ac", "Bc", "Cc", "Dc")}
         dt = float(_array(npz, path, "dt", 0))
-        inputs = [str(s) for s in _array(npz, path, "inputs")]
-        outputs = [str(s) for s in _array(npz, path, "outputs")]
+        inputs = _names(npz, path, "inputs")
+        outputs = _names(npz, path, "outputs")
         name, plant, layout = (_text(npz, path, k) for k in ("name", "plant", "layout"))
         method = _text(npz, path, "method")
         role = _text(npz, path, "role") if "role" in npz.files else "control"  # optional: files before it
-    if not (dt > 0):
-        raise ModelFileError(path, "dt", f"sample period must be positive, got {dt}")
+    if not 1.0 / SAMPLE_RATE_RANGE_HZ[1] <= dt <= 1.0 / SAMPLE_RATE_RANGE_HZ[0]:
+        raise ModelFileError(path, "dt", f"the sample period must lie in {1.0 / SAMPLE_RATE_RANGE_HZ[1]:g}-"
+                                         f"{1.0 / SAMPLE_RATE_RANGE_HZ[0]:g} s, got {dt:g}")
     for keys in (("A", "B", "C", "D"), ("Ac", "Bc", "Cc", "Dc")):
         A, B, C, D = (mats[k] for k in keys)
         n = A.shape[0]
+        if n > MAX_STATES:
+            raise ModelFileError(path, keys[0], f"{n} states, more than {MAX_STATES}")
         if A.shape != (n, n) or B.shape != (n, len(inputs)) or C.shape != (len(outputs), n) or \
                 D.shape != (len(outputs), len(inputs)):
             raise ModelFileError(path, "/".join(keys), f"inconsistent shapes {A.shape}, {B.shape}, {C.shape}, "
@@ -132,10 +187,13 @@ def load_controller(path):
     if role not in ("control", "lac"):
         raise ModelFileError(path, "role", f"must be 'control' or 'lac', not {role!r}")
     sysname = name.replace(".", "_")  # python-control refuses '.' in system names
-    cont = control.ss(mats["Ac"], mats["Bc"], mats["Cc"], mats["Dc"], 0, inputs=inputs, outputs=outputs,
-                      name=sysname)
-    disc = control.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt, inputs=inputs, outputs=outputs,
-                      name=f"{sysname}_d")
+    try:
+        cont = control.ss(mats["Ac"], mats["Bc"], mats["Cc"], mats["Dc"], 0, inputs=inputs, outputs=outputs,
+                          name=sysname)
+        disc = control.ss(mats["A"], mats["B"], mats["C"], mats["D"], dt, inputs=inputs, outputs=outputs,
+                          name=f"{sysname}_d")
+    except (ValueError, TypeError) as exc:  # python-control's own checks (names, dimensions)
+        raise ModelFileError(path, "name", f"python-control refuses the system: {' '.join(str(exc).split())}") from None
     return Controller(name=name, statespace=cont, discrete=disc, sample_rate_hz=1.0 / dt, method=method,
                       plant=plant, layout=layout or None, role=role)
 
@@ -146,11 +204,11 @@ def controller_from(name_or_path, modes=None):
     With ``modes=None`` a saved file is loaded and a specification is only checked (its file is read and its kind
     known; None is returned), so that bad input fails before a structure is built.
     """
-    from cemsim.control import build_controller, controller_kind
+    from cemsim.control import build_controller, load_spec
 
     if str(name_or_path).lower().endswith(".npz"):
         return load_controller(name_or_path)
     if modes is None:
-        controller_kind(name_or_path)
+        load_spec(name_or_path)  # every key checked
         return None
     return build_controller(name_or_path, modes)

@@ -6,12 +6,18 @@ import math
 from pathlib import Path
 
 from cemsim.errors import ModelFileError
-from cemsim.structure.schema import models_dir
-from cemsim.tomlio import read_toml
+from cemsim.io.checks import MAX_MAGNITUDE
+from cemsim.io.files import data_dir, read_toml
 
-__all__ = ["CONTROLLER_DIR", "controller_path", "number", "read_controller", "unknown_keys"]
+__all__ = ["CONTROLLER_DIR", "SAMPLE_RATE_RANGE_HZ", "controller_path", "number", "read_controller", "sample_rate",
+           "unknown_keys"]
 
-CONTROLLER_DIR = models_dir() / "controllers"  # shipped in the wheel with models/
+CONTROLLER_DIR = data_dir("models") / "controllers"  # shipped in the wheel with models/
+#: The sample rates a controller may run at (Hz): the CEM's real-time computer ran at 350 Hz.
+SAMPLE_RATE_RANGE_HZ = (1.0, 1e5)
+#: Largest pseudo-integrator break frequency (Hz) and damping ratio (eqs. 3.51, 3.53: 0.03-0.6 Hz, 0.707).
+MAX_BREAK_HZ = 1e3
+MAX_ZETA = 100.0
 
 
 def controller_path(name_or_path):
@@ -28,7 +34,7 @@ def controller_path(name_or_path):
 def read_controller(name_or_path):
     """(file name, parsed TOML) of a controller file."""
     path = controller_path(name_or_path)
-    return str(path), read_toml(path)
+    return str(path), read_toml(path, what="controller file")
 
 
 def unknown_keys(table, allowed, file, prefix):
@@ -40,15 +46,26 @@ def unknown_keys(table, allowed, file, prefix):
             raise ModelFileError(file, f"{prefix}{k}", f"unknown key (allowed: {', '.join(sorted(allowed))})")
 
 
-def number(value, file, key, positive=False, nonnegative=False):
-    """A finite number (float), or ModelFileError naming the key."""
+def number(value, file, key, positive=False, nonnegative=False, *, maximum=MAX_MAGNITUDE):
+    """A finite number (float) of magnitude at most ``maximum``, or ModelFileError naming the key."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ModelFileError(file, key, f"must be a number, got {value!r}")
     if positive and value <= 0:
         raise ModelFileError(file, key, f"must be > 0, got {value!r}")
     if nonnegative and value < 0:
         raise ModelFileError(file, key, f"must be >= 0, got {value!r}")
+    if abs(value) > maximum:
+        raise ModelFileError(file, key, f"must be at most {maximum:g} in magnitude, got {value!r}")
     return float(value)
+
+
+def sample_rate(value, file, key):
+    """A controller sample rate (Hz) within :data:`SAMPLE_RATE_RANGE_HZ`."""
+    lo, hi = SAMPLE_RATE_RANGE_HZ
+    rate = number(value, file, key, positive=True)
+    if not lo <= rate <= hi:
+        raise ModelFileError(file, key, f"a sample rate must lie in {lo:g}-{hi:g} Hz, got {value!r}")
+    return rate
 
 
 def pseudo_integrator_entry(table, file, allowed, key="pseudo_integrator"):
@@ -62,5 +79,5 @@ def pseudo_integrator_entry(table, file, allowed, key="pseudo_integrator"):
         raise ModelFileError(file, f"{key}.order", f"must be 1 (eq. 3.51) or 2 (eq. 3.53), got {order!r}")
     if "break_hz" not in table:
         raise ModelFileError(file, f"{key}.break_hz", "missing")
-    return (int(order), number(table["break_hz"], file, f"{key}.break_hz", positive=True),
-            number(table.get("zeta", 0.707), file, f"{key}.zeta", positive=True))
+    return (int(order), number(table["break_hz"], file, f"{key}.break_hz", positive=True, maximum=MAX_BREAK_HZ),
+            number(table.get("zeta", 0.707), file, f"{key}.zeta", positive=True, maximum=MAX_ZETA))

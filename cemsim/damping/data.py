@@ -8,40 +8,33 @@ every key and value and raise :class:`~cemsim.errors.ModelFileError` naming the 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from cemsim.errors import ModelFileError
-from cemsim.structure.schema import _data_dir
-from cemsim.tomlio import read_toml
+from cemsim.io.checks import check_keys, integer, number, sane, text
+from cemsim.io.files import data_dir, read_toml
 
 __all__ = ["Band", "BandTable", "DamperLayout", "dampers_dir", "load_bands", "load_layout", "list_layouts",
            "KIP_PER_IN"]
 
 KIP_PER_IN = 4448.2216152605 / 0.0254  # N/m
+#: Most members one layout group may name (an id range [first, last]; the CEM has 1473 members).
+MAX_LAYOUT_MEMBERS = 100_000
+_MAX_HZ = 1e6  # band edges (Hz)
 
 
 def dampers_dir():
     """The folder holding the shipped damper data files."""
-    return _data_dir("dampers")
+    return data_dir("dampers")
 
 
-def _read(path):
-    return read_toml(path)
-
-
-def _check_keys(path, key, table, allowed, required=()):
-    if not isinstance(table, dict):
-        raise ModelFileError(path, key, "must be a table")
-    unknown = sorted(set(table) - set(allowed))
-    if unknown:
-        raise ModelFileError(path, f"{key}.{unknown[0]}" if key else unknown[0],
-                             f"unknown key (allowed: {', '.join(sorted(allowed))})")
-    for r in required:
-        if r not in table:
-            raise ModelFileError(path, f"{key}.{r}" if key else r, "missing required key")
+# the old private names, for existing imports: use cemsim.io.read_toml and cemsim.io.check_keys
+_read = read_toml
+_check_keys = check_keys
 
 
 @dataclass(frozen=True)
@@ -94,24 +87,32 @@ class BandTable:
 def load_bands(path=None):
     """Load a band table (default ``dampers/bands_phase2.toml``)."""
     path = Path(path) if path is not None else dampers_dir() / "bands_phase2.toml"
-    raw = _read(path)
-    _check_keys(path, "", raw, ("bands", "band"), ("bands", "band"))
+    raw = read_toml(path)
+    check_keys(path, "", raw, ("bands", "band"), ("bands", "band"))
     head = raw["bands"]
-    _check_keys(path, "bands", head, ("source", "units"), ("source",))
-    unit = head.get("units", {}).get("stiffness", "kip/in")
+    check_keys(path, "bands", head, ("source", "units"), ("source",))
+    text(head["source"], path, "bands.source")
+    units = head.get("units", {})
+    check_keys(path, "bands.units", units, ("stiffness",))
+    unit = text(units.get("stiffness", "kip/in"), path, "bands.units.stiffness")
     if unit != "kip/in":
         raise ModelFileError(path, "bands.units.stiffness", f"only kip/in is supported, not {unit!r}")
     bands = []
     if not isinstance(raw["band"], list) or not raw["band"]:
         raise ModelFileError(path, "band", "must be a non-empty array of tables [[band]]")
+    types_seen = {}  # source -> (type names, key of the first band that has them)
+    numbers = {}
     for i, b in enumerate(raw["band"]):
         key = f"band[{i}]"
-        _check_keys(path, key, b, ("number", "ref_hz", "lo_hz", "hi_hz", "predicted", "measured"),
-                    ("number", "ref_hz", "lo_hz", "hi_hz"))
-        for k in ("ref_hz", "lo_hz", "hi_hz"):
-            if isinstance(b[k], bool) or not isinstance(b[k], (int, float)) or b[k] < 0:
-                raise ModelFileError(path, f"{key}.{k}", f"must be a non-negative number, not {b[k]!r}")
-        if not b["lo_hz"] <= b["ref_hz"] <= b["hi_hz"] or not b["lo_hz"] < b["hi_hz"]:
+        check_keys(path, key, b, ("number", "ref_hz", "lo_hz", "hi_hz", "predicted", "measured"),
+                   ("number", "ref_hz", "lo_hz", "hi_hz"))
+        number_ = integer(b["number"], path, f"{key}.number", minimum=1, maximum=1000)
+        if number_ in numbers:
+            raise ModelFileError(path, f"{key}.number", f"band {number_} is also {numbers[number_]}")
+        numbers[number_] = key
+        hz = {k: number(b[k], path, f"{key}.{k}", nonnegative=True, magnitude=_MAX_HZ, unit="Hz")
+              for k in ("ref_hz", "lo_hz", "hi_hz")}
+        if not hz["lo_hz"] <= hz["ref_hz"] <= hz["hi_hz"] or not hz["lo_hz"] < hz["hi_hz"]:
             raise ModelFileError(path, key, f"needs lo_hz <= ref_hz <= hi_hz and lo_hz < hi_hz, not "
                                             f"{b['lo_hz']}, {b['ref_hz']}, {b['hi_hz']}")
         props = {}
@@ -119,17 +120,29 @@ def load_bands(path=None):
             if source not in b:
                 continue
             table = b[source]
-            if not isinstance(table, dict):
+            if not isinstance(table, dict) or not table:
                 raise ModelFileError(path, f"{key}.{source}", "must be a table of type = [k_kip_in, eta]")
             props[source] = {}
             for t, pair in table.items():
-                if (not isinstance(pair, list) or len(pair) != 2
-                        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pair)
-                        or not pair[0] > 0 or not 0 <= pair[1] < 2):
-                    raise ModelFileError(path, f"{key}.{source}.{t}", f"must be [stiffness > 0 (kip/in), "
-                                                                     f"0 <= loss factor < 2], not {pair!r}")
-                props[source][t] = (float(pair[0]) * KIP_PER_IN, float(pair[1]))
-        bands.append(Band(int(b["number"]), float(b["ref_hz"]), float(b["lo_hz"]), float(b["hi_hz"]), props))
+                where = f"{key}.{source}.{t}"
+                if not isinstance(pair, list) or len(pair) != 2:
+                    raise ModelFileError(path, where, f"must be [stiffness > 0 (kip/in), 0 <= loss factor < 2], "
+                                                      f"not {pair!r}")
+                k = number(pair[0], path, f"{where}[0]", positive=True, magnitude=sane("stiffness") / KIP_PER_IN,
+                           unit="kip/in")
+                eta = number(pair[1], path, f"{where}[1]", nonnegative=True)
+                if not eta < 2:
+                    raise ModelFileError(path, f"{where}[1]", f"a loss factor must lie in [0, 2), not {eta:g}")
+                props[source][t] = (k * KIP_PER_IN, eta)
+            seen = types_seen.setdefault(source, (set(props[source]), key))
+            if set(props[source]) != seen[0]:
+                missing = sorted(seen[0] ^ set(props[source]))
+                raise ModelFileError(path, f"{key}.{source}", f"damper type(s) {', '.join(missing)}: every band "
+                                     f"gives the same types (as {seen[1]}.{source} does)")
+        bands.append(Band(number_, hz["ref_hz"], hz["lo_hz"], hz["hi_hz"], props))
+    sources = {frozenset(b.properties) for b in bands}
+    if len(sources) > 1:
+        raise ModelFileError(path, "band", "every band gives the same property sets (predicted, measured)")
     bands.sort(key=lambda b: b.lo_hz)
     if bands[0].lo_hz != 0.0:
         raise ModelFileError(path, "band", f"the bands must start at 0 Hz, not {bands[0].lo_hz} Hz")
@@ -206,31 +219,36 @@ def load_layout(name_or_path):
         raise ModelFileError("<layout>", None, f"a damper layout name or file, not {str(name_or_path)!r} (shipped: "
                                                f"{', '.join(list_layouts())})")
     candidate = Path(name_or_path)
-    if candidate.suffix != ".toml" and not candidate.exists():
+    if candidate.suffix != ".toml" and not os.path.lexists(candidate):
         candidate = dampers_dir() / "layouts" / f"{name_or_path}.toml"
         if not candidate.is_file():
             raise ModelFileError(name_or_path, None, f"no damper layout of that name (shipped: "
                                                      f"{', '.join(list_layouts())})")
-    raw = _read(candidate)
-    _check_keys(candidate, "", raw, ("layout", "group"), ("layout", "group"))
+    raw = read_toml(candidate, what="damper layout")
+    check_keys(candidate, "", raw, ("layout", "group"), ("layout", "group"))
     head = raw["layout"]
-    _check_keys(candidate, "layout", head, ("name", "description", "source"), ("name",))
+    check_keys(candidate, "layout", head, ("name", "description", "source"), ("name",))
+    name = text(head["name"], candidate, "layout.name", nonempty=True)
+    description = text(head.get("description", ""), candidate, "layout.description")
+    source = text(head.get("source", ""), candidate, "layout.source")
     members, groups = {}, []
     if not isinstance(raw["group"], list) or not raw["group"]:
         raise ModelFileError(candidate, "group", "must be a non-empty array of tables [[group]]")
     for i, g in enumerate(raw["group"]):
         key = f"group[{i}]"
-        _check_keys(candidate, key, g, ("ids", "type", "note"), ("ids", "type"))
+        check_keys(candidate, key, g, ("ids", "type", "note"), ("ids", "type"))
         ids = g["ids"]
         if (not isinstance(ids, list) or len(ids) != 2 or not all(isinstance(x, int) and not isinstance(x, bool)
                                                                for x in ids) or not 1 <= ids[0] <= ids[1]):
             raise ModelFileError(candidate, f"{key}.ids", f"must be [first, last] member ids, not {ids!r}")
-        if not isinstance(g["type"], str):
-            raise ModelFileError(candidate, f"{key}.type", "must be a damper type name")
+        if ids[1] - ids[0] >= MAX_LAYOUT_MEMBERS or len(members) + ids[1] - ids[0] >= MAX_LAYOUT_MEMBERS:
+            raise ModelFileError(candidate, f"{key}.ids", f"{ids!r} names more than the {MAX_LAYOUT_MEMBERS} members "
+                                                          "a layout may damp")
+        damper_type = text(g["type"], candidate, f"{key}.type", nonempty=True)
+        note = text(g.get("note", f"group {i + 1}"), candidate, f"{key}.note")
         for member_id in range(ids[0], ids[1] + 1):
             if member_id in members:
                 raise ModelFileError(candidate, f"{key}.ids", f"member {member_id} is listed twice")
-            members[member_id] = g["type"]
-        groups.append((str(g.get("note", f"group {i + 1}")), tuple(range(ids[0], ids[1] + 1))))
-    return DamperLayout(str(head["name"]), str(head.get("description", "")), str(head.get("source", "")),
-                        str(candidate), tuple(sorted(members.items())), tuple(groups))
+            members[member_id] = damper_type
+        groups.append((note, tuple(range(ids[0], ids[1] + 1))))
+    return DamperLayout(name, description, source, str(candidate), tuple(sorted(members.items())), tuple(groups))

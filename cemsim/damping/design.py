@@ -32,9 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
-from cemsim.damping.data import KIP_PER_IN, _check_keys, _read, dampers_dir, load_bands
-from cemsim.damping.vem import FractionalDerivativeLaw, _quantity, load_vem
+from cemsim.damping.data import KIP_PER_IN, dampers_dir, load_bands
+from cemsim.damping.vem import FractionalDerivativeLaw, load_vem
+from cemsim.damping.vem import quantity as _quantity
 from cemsim.errors import CemsimError, ModelFileError
+from cemsim.io.checks import check_keys as _check_keys
+from cemsim.io.checks import sane, text
+from cemsim.io.files import read_toml as _read
 from cemsim.structure.schema import end_assembly_stiffness
 from cemsim.units import UnitSystem, factor
 
@@ -195,6 +199,12 @@ class FitTarget:
     source: str = ""
 
 
+class UnknownDamperType(CemsimError, KeyError):
+    """A damper type that the damper-type file does not define (a KeyError, and a cemsim input error)."""
+
+    __str__ = Exception.__str__
+
+
 @dataclass(frozen=True)
 class DamperTypes:
     """The damper types of a data file, the end-assembly stiffness and the extra back-fit targets."""
@@ -213,7 +223,8 @@ class DamperTypes:
         for t in self.types:
             if t.name == name:
                 return t
-        raise KeyError(f"no damper type {name!r} (defined: {', '.join(self.names)})")
+        raise UnknownDamperType(f"{self.path or 'damper types'}: no damper type {name!r} (defined: "
+                                f"{', '.join(self.names)})")
 
     def __iter__(self):
         return iter(self.types)
@@ -260,32 +271,36 @@ def load_damper_types(path=None):
     _check_keys(path, "types", head, ("source", "units"), ("units",))
     _check_keys(path, "types.units", head["units"], ("length", "force"), ("length", "force"))
     try:
-        system = UnitSystem(head["units"]["length"], head["units"]["force"])
+        system = UnitSystem(text(head["units"]["length"], path, "types.units.length"),
+                            text(head["units"]["force"], path, "types.units.force"))
+    except ModelFileError:
+        raise
     except ValueError as exc:
         raise ModelFileError(path, "types.units", str(exc)) from None
     length, area = system.scale("length"), system.scale("area")
     modulus, stiffness = system.scale("modulus"), system.scale("stiffness")
     sources = []
 
-    def read(key, table, name, scale=1.0):
-        value, source = _quantity(path, key, table, name, scale)
+    def read(key, table, name, scale=1.0, dimension=None):
+        value, source = _quantity(path, key, table, name, scale, magnitude=sane(dimension))
         sources.append((f"{key}.{name}", source))
         return value
 
     names = ("youngs_modulus", "shear_modulus")
     _check_keys(path, "aluminium", raw["aluminium"], names, names)
-    youngs = read("aluminium", raw["aluminium"], "youngs_modulus", modulus)
-    shear = read("aluminium", raw["aluminium"], "shear_modulus", modulus)
+    youngs = read("aluminium", raw["aluminium"], "youngs_modulus", modulus, "modulus")
+    shear = read("aluminium", raw["aluminium"], "shear_modulus", modulus, "modulus")
 
     names = ("nominal_stiffness", "tube_od", "tube_id", "tube_modulus", "constant_length")
     ends = raw["end_assembly"]
     _check_keys(path, "end_assembly", ends, names, names)
-    k_nominal = read("end_assembly", ends, "nominal_stiffness", stiffness)
-    od, inner = read("end_assembly", ends, "tube_od", length), read("end_assembly", ends, "tube_id", length)
+    k_nominal = read("end_assembly", ends, "nominal_stiffness", stiffness, "stiffness")
+    od = read("end_assembly", ends, "tube_od", length, "length")
+    inner = read("end_assembly", ends, "tube_id", length, "length")
     if not inner < od:
         raise ModelFileError(path, "end_assembly.tube_id", "must be smaller than tube_od")
-    k_tube = (np.pi / 4.0 * (od ** 2 - inner ** 2) * read("end_assembly", ends, "tube_modulus", modulus)
-              / read("end_assembly", ends, "constant_length", length))  # eq. 4.21
+    k_tube = (np.pi / 4.0 * (od ** 2 - inner ** 2) * read("end_assembly", ends, "tube_modulus", modulus, "modulus")
+              / read("end_assembly", ends, "constant_length", length, "length"))  # eq. 4.21
     try:
         k_e = end_assembly_stiffness(k_nominal, k_tube)  # eq. 4.23
     except ValueError:
@@ -295,13 +310,15 @@ def load_damper_types(path=None):
     if not isinstance(raw["type"], dict) or not raw["type"]:
         raise ModelFileError(path, "type", "must be a table of damper types [type.NAME]")
     scales = dict.fromkeys(_GEOMETRY, length) | {"inner_tube_area": area}
+    dimensions = dict.fromkeys(_GEOMETRY, "length") | {"inner_tube_area": "area"}
     types = []
     for name, table in raw["type"].items():
         key = f"type.{name}"
         _check_keys(path, key, table, ("description",) + _GEOMETRY, _GEOMETRY)
         first = len(sources)
-        values = {g: read(key, table, g, scales[g]) for g in _GEOMETRY}
-        t = DamperType(name, str(table.get("description", "")), **values, youngs_modulus=youngs,
+        values = {g: read(key, table, g, scales[g], dimensions[g]) for g in _GEOMETRY}
+        description = text(table.get("description", ""), path, f"{key}.description")
+        t = DamperType(name, description, **values, youngs_modulus=youngs,
                        shear_modulus=shear, end_stiffness=k_e, sources=tuple(sources[first:]), path=str(path))
         _check_geometry(t, path, key)
         types.append(t)
@@ -314,10 +331,11 @@ def load_damper_types(path=None):
         key = f"fit_target[{i}]"
         names = ("type", "f_hz", "temperature_F", "stiffness", "loss_factor")
         _check_keys(path, key, table, names, names)
-        if table["type"] not in raw["type"]:
+        if text(table["type"], path, f"{key}.type") not in raw["type"]:
             raise ModelFileError(path, f"{key}.type", f"undefined damper type {table['type']!r}")
-        values = [_quantity(path, key, table, n, s) for n, s in
-                  (("f_hz", 1.0), ("temperature_F", 1.0), ("stiffness", stiffness), ("loss_factor", 1.0))]
+        values = [_quantity(path, key, table, n, s, magnitude=sane(d)) for n, s, d in
+                  (("f_hz", 1.0, "frequency"), ("temperature_F", 1.0, "temperature_F"),
+                   ("stiffness", stiffness, "stiffness"), ("loss_factor", 1.0, "dimensionless"))]
         targets.append(FitTarget(table["type"], *(v for v, _ in values),
                                  source="; ".join(s for _, s in values)))
     return DamperTypes(tuple(types), k_e, tuple(targets), tuple(sources), str(path))
@@ -659,8 +677,11 @@ def fit_vem(law=None, types=None, bands=None, write=False):
 
 def _write_values(path, values):
     """Replace ``key = { value = ..., source = "..." }`` lines of TOML tables: {(table, key): value}."""
+    from cemsim.io.atomic import write_text
+    from cemsim.io.files import MAX_TOML_BYTES, read_text
+
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path, MAX_TOML_BYTES, "damper data file")
     for (table, key), value in values.items():
         block = re.search(rf"^\[{re.escape(table)}\][ \t]*$(.*?)(?=^\[|\Z)", text, re.M | re.S)
         if block is None:
@@ -671,7 +692,7 @@ def _write_values(path, values):
         if count != 1:
             raise ModelFileError(path, f"{table}.{key}", "line 'key = { value = ..., source = ... }' not found")
         text = text[:block.start(1)] + body + text[block.end(1):]
-    path.write_text(text, encoding="utf-8")
+    write_text(path, text)  # atomic: an interrupted fit leaves the data file as it was
 
 
 def write_fit(fit, vem_path=None, types_path=None):

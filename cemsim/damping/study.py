@@ -49,10 +49,10 @@ def mse_study(model=None, layout="phase2_60", properties="measured", temperature
     from cemsim.reference import match_modes, reference_modes
     from cemsim.structure import build_structure, load_model
 
+    damper_layout = load_layout(layout)  # a bad layout file fails before the (slow) structure
+    bands = load_bands()
     definition = structure.definition if structure is not None else load_model(model)
     structure = structure if structure is not None else build_structure(definition)
-    bands = load_bands()
-    damper_layout = load_layout(layout)
     props = _properties(properties, bands, temperature_F)
     result = banded_mse(structure, damper_layout, bands, props)
     table = result.table()

@@ -22,12 +22,19 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from cemsim import units
-from cemsim.damping.data import _check_keys, _read, dampers_dir
+from cemsim.damping.data import dampers_dir
 from cemsim.errors import CemsimError, ModelFileError
+from cemsim.io.checks import MAX_MAGNITUDE, sane
+from cemsim.io.checks import check_keys as _check_keys
+from cemsim.io.files import read_toml as _read
 
 __all__ = ["FractionalDerivativeLaw", "MaterialLaw", "OutOfRangeError", "load_vem", "check_range"]
 
 _SOURCE = re.compile(r"^(report|assumed|tuned|derived)\b")
+#: Sane bounds of the law's parameters: a relaxation time of at most 10^6 s (11 days; DYAD 606: 5 ms) and a
+#: temperature shift of at most 2 decades per deg F (DYAD 606: 0.076), which keep w = 2 pi f a_T tau finite.
+MAX_TAU_S = 1e6
+MAX_SHIFT_PER_F = 2.0
 
 
 class OutOfRangeError(CemsimError, ValueError):
@@ -164,7 +171,14 @@ class FractionalDerivativeLaw:
     def __call__(self, f_hz, temperature_F):
         """Complex shear modulus ``G* = G'(1 + i eta)`` (Pa) at ``f_hz`` (Hz) and ``temperature_F`` (deg F)."""
         self.check(f_hz, temperature_F)
-        return self.modulus(f_hz, temperature_F)
+        with np.errstate(all="ignore"):
+            g = self.modulus(f_hz, temperature_F)
+        if not np.all(np.isfinite(g)):
+            where = f" ({self.path})" if self.path else ""
+            raise CemsimError(f"the {self.name} law{where} gives a non-finite modulus at {temperature_F} deg F: its "
+                              f"parameters (G0 {self.g0:g} Pa, Ginf {self.g_inf:g} Pa, tau {self.tau:g} s, shift "
+                              f"{self.shift_slope:g}/deg F) overflow")
+        return g
 
     def with_parameters(self, **changes):
         """A copy with some of ``g0, g_inf, tau, alpha, shift_slope, ...`` changed."""
@@ -174,8 +188,9 @@ class FractionalDerivativeLaw:
 # ----------------------------------------------------------------------------------------------------
 # The data file
 # ----------------------------------------------------------------------------------------------------
-def _quantity(path, key, table, name, scale=1.0, positive=True, pair=False):
-    """Read ``name = {value = ..., source = "..."}`` from ``table``: (SI value, source)."""
+def quantity(path, key, table, name, scale=1.0, positive=True, pair=False, magnitude=MAX_MAGNITUDE):
+    """Read ``name = {value = ..., source = "..."}`` from ``table``: (SI value, source); the SI value's magnitude
+    is at most ``magnitude`` (a sane bound of its dimension, :data:`cemsim.io.checks.SANE_SI`)."""
     full = f"{key}.{name}"
     item = table[name]
     _check_keys(path, full, item, ("value", "source"), ("value", "source"))
@@ -190,11 +205,17 @@ def _quantity(path, key, table, name, scale=1.0, positive=True, pair=False):
                                                     f"not {value!r}")
     if positive and not all(v > 0 for v in numbers):
         raise ModelFileError(path, f"{full}.value", f"must be positive, not {value!r}")
+    if not all(abs(v) * scale <= magnitude for v in numbers):
+        raise ModelFileError(path, f"{full}.value", f"{value!r} is beyond the sane magnitude {magnitude / scale:g} "
+                                                    "(in the file's units)")
     if pair:
         if not numbers[0] < numbers[1]:
             raise ModelFileError(path, f"{full}.value", f"needs low < high, not {value!r}")
         return (float(numbers[0]) * scale, float(numbers[1]) * scale), source
     return float(value) * scale, source
+
+
+_quantity = quantity  # the old private name, for existing imports
 
 
 def load_vem(path=None):
@@ -238,15 +259,17 @@ def load_vem(path=None):
         raise ModelFileError(path, "material.units.modulus", str(exc)) from None
     sources = []
 
-    def read(key, name, scale=1.0, positive=True, pair=False):
-        value, source = _quantity(path, key, raw[key], name, scale, positive, pair)
+    def read(key, name, scale=1.0, positive=True, pair=False, magnitude=MAX_MAGNITUDE):
+        value, source = quantity(path, key, raw[key], name, scale, positive, pair, magnitude)
         sources.append((f"{key}.{name}", source))
         return value
 
     names = ("G0", "Ginf", "tau", "alpha")
     _check_keys(path, "fractional_derivative", raw["fractional_derivative"], names, names)
-    g0, g_inf = read("fractional_derivative", "G0", pa), read("fractional_derivative", "Ginf", pa)
-    tau, alpha = read("fractional_derivative", "tau"), read("fractional_derivative", "alpha")
+    g0 = read("fractional_derivative", "G0", pa, magnitude=sane("modulus"))
+    g_inf = read("fractional_derivative", "Ginf", pa, magnitude=sane("modulus"))
+    tau = read("fractional_derivative", "tau", magnitude=MAX_TAU_S)
+    alpha = read("fractional_derivative", "alpha")
     if not g0 < g_inf:
         raise ModelFileError(path, "fractional_derivative.Ginf", "must exceed G0")
     if not alpha <= 1:
@@ -257,11 +280,11 @@ def load_vem(path=None):
     if shift["form"] != "log_linear":
         raise ModelFileError(path, "temperature_shift.form", f"only 'log_linear' (log10 a_T = -C (T - T_ref)) "
                                                              f"is supported, not {shift['form']!r}")
-    reference = read("temperature_shift", "reference_F", positive=False)
-    slope = read("temperature_shift", "C_per_F", positive=False)
+    reference = read("temperature_shift", "reference_F", positive=False, magnitude=sane("temperature_F"))
+    slope = read("temperature_shift", "C_per_F", positive=False, magnitude=MAX_SHIFT_PER_F)
     _check_keys(path, "validity", raw["validity"], ("frequency_hz", "temperature_F"),
                 ("frequency_hz", "temperature_F"))
-    f_range = read("validity", "frequency_hz", pair=True)
-    t_range = read("validity", "temperature_F", positive=False, pair=True)
+    f_range = read("validity", "frequency_hz", pair=True, magnitude=sane("frequency"))
+    t_range = read("validity", "temperature_F", positive=False, pair=True, magnitude=sane("temperature_F"))
     return FractionalDerivativeLaw(g0, g_inf, tau, alpha, reference, slope, f_range, t_range,
                                    str(material["name"]), tuple(sources), str(path))

@@ -75,6 +75,12 @@ def build_layout(definition: ModelDefinition):
         tension = total_weight / len(definition.cables)  # a first guess; the static solution corrects it
         is_cable = np.array([m.prestress == "cable" for m in definition.members])
         reference_length[is_cable] -= tension / stiffness[is_cable]
+        for c in definition.cables:  # stretched by more than its length under its share of the weight: no cable
+            if not tension / c.stiffness < c.length:
+                raise StructureError(f"{definition.source_path}: cable {c.name!r}: its stiffness "
+                                     f"{c.stiffness:.4g} N/m stretches it by {tension / c.stiffness:.4g} m under its "
+                                     f"share of the weight ({tension:.4g} N), more than its length {c.length:.4g} m: "
+                                     "too soft to carry the load")
     springs = []
     p_index = {p.name: k for k, p in enumerate(definition.payloads)}
     next_id = 1 + max([m.id for m in definition.members] + [s.id for s in definition.ground_springs]
@@ -290,7 +296,11 @@ def build_structure(model=None, member_stiffness=None, cross_check=True):
         raise StructureError(f"model {definition.name!r} has gravity but no cables or ground springs: it is "
                              "not supported (set gravity = 0 for a free structure)")
     layout, reference_length = build_layout(definition)
-    system = ExudynSystem(layout, definition.node_xyz, reference_length, definition.gravity)
+    try:
+        system = ExudynSystem(layout, definition.node_xyz, reference_length, definition.gravity)
+    except (RuntimeError, ValueError) as exc:  # exudyn's own checks of its items (ExudynValueError ...)
+        raise StructureError(f"{definition.source_path}: exudyn refused the model: "
+                             f"{' '.join(str(exc).split())}") from None
     try:
         state = system.solve_static()
     except StructureError as exc:

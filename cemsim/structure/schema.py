@@ -20,6 +20,7 @@ The file format is documented in ``models/README.md``.
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -27,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from cemsim.errors import ModelFileError
-from cemsim.tomlio import read_toml
+from cemsim.io.checks import sane
+from cemsim.io.files import check_regular, data_dir, read_toml
 from cemsim.units import UnitSystem
 
 __all__ = [
@@ -36,6 +38,13 @@ __all__ = [
 ]
 
 _POSITION_TOLERANCE = 1e-6  # m, nodes closer than this are merged by the truss generator
+#: Most nodes and members of a model (the CEM has 460 nodes and 1473 members; exudyn builds 20,000 nodes in about
+#: 15 s): a generator asked for more (a truss of 10^6 bays, a cable of 10^9 elements) is refused when it reaches it.
+MAX_NODES = 20_000
+MAX_MEMBERS = 100_000
+#: Most elements of one suspension cable, and cells across a truss section.
+MAX_CABLE_ELEMENTS = 1000
+MAX_CELLS = 50
 MEMBER_KINDS = ("longeron", "batten", "batten_diagonal", "updown_diagonal", "side_diagonal")
 
 
@@ -221,7 +230,7 @@ class _Reader:
             self.fail(name, f"must be a string, not {value!r}")
         return value
 
-    def int(self, name, default=..., minimum=None):
+    def int(self, name, default=..., minimum=None, maximum=None):
         value = self.raw(name, default)
         if value is default:
             return value
@@ -229,6 +238,8 @@ class _Reader:
             self.fail(name, f"must be an integer, not {value!r}")
         if minimum is not None and value < minimum:
             self.fail(name, f"must be >= {minimum}, not {value}")
+        if maximum is not None and value > maximum:
+            self.fail(name, f"must be <= {maximum}, not {value}")
         return value
 
     def number(self, name, dimension, default=..., positive=False, nonnegative=False):
@@ -241,7 +252,7 @@ class _Reader:
             self.fail(name, f"must be positive, not {x:g}")
         if nonnegative and not x >= 0:
             self.fail(name, f"must be non-negative, not {x:g}")
-        return x * self.ctx.units.scale(dimension)
+        return self.ctx.sane(x * self.ctx.units.scale(dimension), self.key(name), dimension)
 
     def vector(self, name, dimension="length", default=..., size=3, unit=False):
         value = self.raw(name, default)
@@ -252,11 +263,13 @@ class _Reader:
         vec = np.array([self.ctx.number(v, f"{self.key(name)}[{i}]", None if unit else dimension)  # a direction
                         for i, v in enumerate(value)], float)  # is a ratio of any one dimension: not recorded
         if unit:
+            vec = vec / np.max(np.abs(vec)) if np.any(vec) else vec  # no overflow in the norm of 1e308 entries
             norm = np.linalg.norm(vec)
             if norm == 0:
                 self.fail(name, "direction must not be the zero vector")
             return vec / norm
-        return vec * self.ctx.units.scale(dimension)
+        return np.array([self.ctx.sane(v, f"{self.key(name)}[{i}]", dimension)
+                         for i, v in enumerate(vec * self.ctx.units.scale(dimension))])
 
     def sub(self, name, default=...):
         value = self.raw(name, default)
@@ -319,17 +332,19 @@ class _Context:
             raise ModelFileError(self.file, key, f"must be finite, not {x}")
         return x
 
+    def sane(self, x_si, key, dimension):
+        """``x_si`` unless its magnitude exceeds the sane bound of its dimension (:data:`cemsim.io.checks.SANE_SI`)."""
+        limit = sane(dimension)
+        if not abs(x_si) <= limit:
+            raise ModelFileError(self.file, key, f"{x_si:g} (SI) is beyond the sane magnitude of a {dimension} "
+                                                 f"({limit:g} SI)")
+        return float(x_si)
+
 
 # ----------------------------------------------------------------------------------------------------
 # Public loaders
 # ----------------------------------------------------------------------------------------------------
-def _data_dir(kind):
-    """The folder of shipped data files ``models`` or ``dampers`` (source checkout or installed wheel)."""
-    here = Path(__file__).resolve().parent.parent  # cemsim/
-    for candidate in (here.parent / kind, here / "_data" / kind):
-        if candidate.is_dir():
-            return candidate
-    return here.parent / kind
+_data_dir = data_dir  # the old private name, for existing imports: use cemsim.io.data_dir
 
 
 def models_dir():
@@ -350,10 +365,8 @@ def resolve_model_path(name_or_path=None):
     if name_or_path is None:
         name_or_path = DEFAULT_MODEL
     candidate = Path(name_or_path)
-    if candidate.suffix == ".toml" or candidate.exists():
-        if not candidate.is_file():
-            raise ModelFileError(candidate, None, "is a folder, not a model file" if candidate.is_dir()
-                                 else "no such model file")
+    if candidate.suffix == ".toml" or os.path.lexists(candidate):
+        check_regular(candidate, what="model file")  # missing, a folder, a FIFO or a device: named
         return candidate
     path = models_dir() / f"{name_or_path}.toml"
     if not path.is_file():
@@ -515,7 +528,7 @@ def _read_member_class(r):
     else:
         factor = r.number("stiffness_factor", "dimensionless", 1.0, positive=True)
     if stiffness is not None:
-        stiffness *= factor
+        stiffness = r.ctx.sane(stiffness * factor, r.key("stiffness"), "stiffness")
     section = None
     sec = r.sub("section", None)
     if sec is not None:
@@ -610,6 +623,9 @@ class _Builder:
                 self.node_mass[existing] = max(self.node_mass[existing], mass)
                 return existing
         idx = len(self.names)
+        if idx >= MAX_NODES:
+            reader.fail(None, f"the model reaches {MAX_NODES} nodes here, the most a model may have (the CEM has "
+                              "460): fewer bays, cells or cable elements")
         self.names.append(name)
         self.xyz.append(np.asarray(xyz, float))
         self.node_mass.append(float(mass))
@@ -638,6 +654,9 @@ class _Builder:
                stiffness=None, mass=None, key="id"):
         if i == j:
             reader.fail(key, f"element {member_id} connects node {self.names[i]!r} to itself")
+        if len(self.members) >= MAX_MEMBERS:
+            reader.fail(None, f"the model reaches {MAX_MEMBERS} members here, the most a model may have (the CEM "
+                              "has 1473)")
         self.claim_id(reader, member_id, key)
         pair = (min(i, j), max(i, j))
         if pair in self.pairs:
@@ -701,8 +720,8 @@ class _Builder:
         bays = r.int("bays", minimum=1)
         cells = r.raw("cells", [1, 1])
         if (not isinstance(cells, list) or len(cells) != 2
-                or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1 for c in cells)):
-            r.fail("cells", f"must be [cells along side, cells along up], positive integers, not {cells!r}")
+                or not all(isinstance(c, int) and not isinstance(c, bool) and 1 <= c <= MAX_CELLS for c in cells)):
+            r.fail("cells", f"must be [cells along side, cells along up], integers 1-{MAX_CELLS}, not {cells!r}")
         node_mass = r.number("node_mass", "mass", 0.0, nonnegative=True)
         pattern = r.str("diagonals", "uniform")
         if pattern not in ("uniform", "alternating"):
@@ -772,13 +791,15 @@ class _Builder:
             i = self.resolve(n) if isinstance(n, str) else None
             if i is None:
                 r.fail("attach", f"unknown node {n!r}")
+            if i in idx:
+                r.fail("attach", f"node {n!r} is listed twice (as {self.names[i]!r})")
             idx.append(i)
         mass = r.number("mass", "mass", positive=True)
         inertia_v = r.raw("inertia")
         if not isinstance(inertia_v, list) or len(inertia_v) not in (3, 6):
             r.fail("inertia", "must be [Ixx, Iyy, Izz] or [Ixx, Iyy, Izz, Ixy, Iyz, Ixz]")
-        iv = [self.ctx.number(v, f"{r.key('inertia')}[{k}]", "inertia") * self.ctx.units.scale("inertia")
-              for k, v in enumerate(inertia_v)]
+        iv = [self.ctx.sane(self.ctx.number(v, f"{r.key('inertia')}[{k}]", "inertia") * self.ctx.units.scale("inertia"),
+                            f"{r.key('inertia')}[{k}]", "inertia") for k, v in enumerate(inertia_v)]
         inertia = np.diag(iv[:3])
         if len(iv) == 6:
             inertia[0, 1] = inertia[1, 0] = iv[3]
@@ -805,7 +826,7 @@ class _Builder:
         name = r.str("name")
         bottom = self.node(r, "node")
         length = r.number("length", "length", positive=True)
-        elements = r.int("elements", 7, minimum=1)
+        elements = r.int("elements", 7, minimum=1, maximum=MAX_CABLE_ELEMENTS)
         stiffness = r.number("stiffness", "stiffness", positive=True)
         mass = r.number("mass", "mass", positive=True)
         group = r.str("group")
