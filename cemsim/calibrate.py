@@ -307,8 +307,11 @@ def write_parameters(path, values, note=""):
 
     Only the ``value`` and ``source`` lines of each ``[parameters.NAME]`` table change.
     """
+    from cemsim.io.atomic import write_text
+    from cemsim.io.files import MAX_TOML_BYTES, read_text
+
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path, MAX_TOML_BYTES, "model file")
     stamp = datetime.date.today().isoformat()
     for name, value in values.items():
         block = re.search(rf"^\[parameters\.{re.escape(name)}\][ \t]*$(.*?)(?=^\[|\Z)", text, re.M | re.S)
@@ -323,4 +326,4 @@ def write_parameters(path, values, note=""):
         if src:
             body = body[:src.start()] + f'source = "{new_source}"' + body[src.end():]
         text = text[:block.start(1)] + body + text[block.end(1):]
-    path.write_text(text, encoding="utf-8")
+    write_text(path, text)  # a temporary file renamed over the model: an interrupted run leaves it as it was

@@ -84,7 +84,7 @@ def _dask_client(args):
     try:
         if args.workers or args.scheduler:
             try:
-                from distributed import Client, LocalCluster
+                from distributed import Client
             except ImportError:
                 raise CemsimError("--workers/--scheduler need dask.distributed: pip install 'cemsim[scale]'") from None
             if args.scheduler:
@@ -94,8 +94,9 @@ def _dask_client(args):
                     raise CemsimError(f"--scheduler {args.scheduler}: cannot connect to a dask scheduler there "
                                       f"({exc})") from None
             else:
-                cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+                from cemsim.parallel import local_cluster
+
+                cluster = local_cluster(args.workers)
                 client = Client(cluster)
         yield client
     finally:
@@ -604,12 +605,13 @@ def _openloop(args):
 
 def _design(args):
 
-    from cemsim.control import build_controller, controller_kind
+    from cemsim.control import build_controller, controller_kind, load_spec
     from cemsim.control.evaluate import evaluate_controller
     from cemsim.modal import solve_modes
     from cemsim.structure import build_structure
 
     kind = controller_kind(args.controller)  # a bad file fails before the (slow) structure is built
+    load_spec(args.controller)  # every key and value checked, before the structure too
     if args.auto_tune and kind != "h2":
         raise CemsimError(f"--auto-tune tunes the weights of an H2 specification; {args.controller} is {kind!r}")
     if args.tuned and kind != "h2":
@@ -660,10 +662,9 @@ def _design(args):
         design = design_lvf_spec(args.controller, modes, command_var_limit_v2=args.var_limit)
         controller = lvf_controller(design.spec)
         if args.save_spec:
-            try:
-                Path(args.save_spec).write_text(lvf_spec_toml(design.spec), encoding="utf-8")
-            except OSError as exc:
-                raise CemsimError(f"cannot write {args.save_spec}: {exc}") from None
+            from cemsim.io.atomic import write_text
+
+            write_text(args.save_spec, lvf_spec_toml(design.spec))
         extra["lvf_design"] = design.as_dict()
         text.append(design.summary())
         result = evaluate_controller(controller, structure, modes=modes)
@@ -754,10 +755,10 @@ def _simulate(args):
         meas = ref.get("measured_closed_loop") or {}
         for k, v in r.rms_arcsec.items():
             p = r.predicted_arcsec[k]
-            print(f"{k + ' (as)':<10} {v:10.2f} {p:11.2f} {v / p:8.3f} {meas.get(k, float('nan')):13.2f}")
+            print(f"{k + ' (as)':<10} {v:10.2f} {p:11.2f} {_ratio(v, p):>8} {meas.get(k, float('nan')):13.2f}")
         mv = ref.get("measured_volts") or [float("nan")] * 8
-        for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):
-            print(f"{'u' + str(j + 1) + ' (V)':<10} {v:10.4f} {p:11.4f} {v / p:8.3f} {mv[j]:13.4f}")
+        for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):  # a zero-gain loop (LVF 1.1 u6): 0 / 0
+            print(f"{'u' + str(j + 1) + ' (V)':<10} {v:10.4f} {p:11.4f} {_ratio(v, p):>8} {mv[j]:13.4f}")
         return 0
     if args.test == "dwell":
         r = dwell_test(plant, controller, first3, duration_s=dur or 20.0, delay=args.delay)
@@ -820,6 +821,11 @@ def _simulate(args):
     return 0
 
 
+def _ratio(a, b):
+    """a / b to three decimals, or "-" where b is zero (a loop of zero gain commands nothing)."""
+    return f"{a / b:.3f}" if b else "-"
+
+
 def _comma_items(text, option, what, example):
     """The items of a comma-separated option value; an empty item (``7,,8``, ``""``) is an error naming it."""
     items = [x.strip() for x in str(text).split(",")]
@@ -853,6 +859,9 @@ def _whatif(args):
                                          (70.0, 72.5, 75.0, 77.5, 79.5), layout)
     elif args.study == "loss":
         scales = _values(args.values, "loss-factor scales") if args.values is not None else (0.5, 1.0, 1.5, 2.0)
+        if not all(0 < v <= whatif.MAX_SCALE for v in scales):
+            raise CemsimError(f"--values: a loss-factor scale must lie in (0, {whatif.MAX_SCALE:g}], not "
+                              f"{args.values!r}")
         cases = whatif.loss_factor_cases(scales, layout)
     else:
         cases = whatif.group_cases(layout)
@@ -1003,16 +1012,41 @@ _COMMANDS = {"plant": _plant, "design": _design, "simulate": _simulate, "whatif"
 
 
 def main(argv=None):
-    """Entry point of the ``cemsim`` console script; returns the exit status."""
+    """Entry point of the ``cemsim`` console script; returns the exit status.
+
+    Bad input: one line ``cemsim: error: ...`` on stderr and status 2. SIGINT / SIGTERM: one line and status 130 /
+    143, files being written left as they were (:mod:`cemsim.io.atomic`). Warnings (numpy's overflow warnings ...)
+    raised during a command are held back: printed after a successful run, dropped before an error line.
+    """
+    import warnings
+
+    from cemsim.io.signals import raise_on_signals
+
     parser = _build_parser()
     args = parser.parse_args(argv)
-    try:
-        return _COMMANDS[args.command](args)
-    except CemsimError as exc:
-        print(f"cemsim: error: {exc}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # pragma: no cover - e.g. piped into head
-        return 0
+    with raise_on_signals(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        try:
+            status = _COMMANDS[args.command](args)
+        except CemsimError as exc:
+            print(f"cemsim: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM as cemsim.errors.Interrupted
+            name = getattr(exc, "signal_name", "SIGINT")
+            print(f"cemsim: {args.command} stopped by {name}: files it was writing were not replaced",
+                  file=sys.stderr)
+            return getattr(exc, "exit_status", 130)
+        except BrokenPipeError:  # pragma: no cover - e.g. piped into head
+            return 0
+    for text in dict.fromkeys(f"cemsim: warning: {_one_line(w.message)}" for w in caught):
+        print(text, file=sys.stderr)
+    return status
+
+
+def _one_line(message):
+    """A message on one line (library messages may span several)."""
+    return " ".join(str(message).split())
 
 
 if __name__ == "__main__":  # pragma: no cover

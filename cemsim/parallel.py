@@ -3,7 +3,23 @@ studies that scale out (:mod:`cemsim.whatif`, :mod:`cemsim.sensitivity`)."""
 
 from __future__ import annotations
 
-__all__ = ["evaluate_cases"]
+__all__ = ["LOOPBACK", "evaluate_cases", "local_cluster"]
+
+#: The one address every server cemsim starts listens on (scheduler, workers, nannies, the dashboard's HTTP server).
+LOOPBACK = "127.0.0.1"
+
+
+def local_cluster(n_workers, threads_per_worker=1):
+    """A ``dask.distributed.LocalCluster`` of ``n_workers`` processes listening on 127.0.0.1 only.
+
+    Scheduler, nannies and workers bind to the loopback interface; the scheduler's HTTP server (which dask starts even
+    with ``dashboard_address=None``: its health and metrics routes) binds to a free loopback port (127.0.0.1:0: no
+    clash with another cluster's 8787); the workers have no dashboard. Nothing is reachable from another machine.
+    """
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=True, host=LOOPBACK,
+                        dashboard_address=f"{LOOPBACK}:0", worker_dashboard_address=None, protocol="tcp://")
 
 
 def evaluate_cases(func, cases, *, shared=(), extra=(), client=None, progress=True, desc="cases", unit="case"):

@@ -618,17 +618,25 @@ def _sensitivity_section(definition, out):
     return lines, result.as_dict()
 
 
+#: The files a reproduction writes into its folder (besides any a section adds): those an earlier run left and this
+#: one did not write (a picture that failed) are removed when the new set is moved in.
+REPRODUCTION_FILES = ("report.md", "results.json", "model.png", "sigma.png", "dwell.png", "sensitivity.png",
+                      "modes.html")
+
+
 def reproduce(out="reproduction", progress=True, model=None):
     """Run the reproduction and write ``report.md``, ``results.json`` and pictures into ``out``.
+
+    Everything is written into a temporary folder inside ``out`` and moved into place together at the end, the
+    report last (:func:`cemsim.io.atomic.staged_folder`): a run that fails or is interrupted leaves the folder as
+    the previous run left it, never an old report beside new pictures.
 
     Returns
     -------
     dict
         The results written to ``results.json``.
     """
-    from cemsim.modal import solve_modes
-    from cemsim.reference import match_modes, reference_modes
-    from cemsim.structure import build_structure, load_model
+    from cemsim.io.atomic import staged_folder
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -639,6 +647,20 @@ def reproduce(out="reproduction", progress=True, model=None):
         raise CemsimError(f"reproduce: cannot make the output folder {out} ({exc.strerror or exc})") from None
     if not os.access(out, os.W_OK):
         raise CemsimError(f"reproduce: the output folder {out} is not writable")
+    with staged_folder(out, last=("results.json", "report.md"), replaces=REPRODUCTION_FILES) as stage:
+        results, summary = _reproduce(stage, progress, model, out)
+    if summary:
+        print(summary)
+    return results
+
+
+def _reproduce(out, progress, model, final):
+    """The study of :func:`reproduce`, written into ``out`` (its staging folder; ``final`` is where the files go).
+    Returns the results and the closing progress line (or None)."""
+    from cemsim.modal import solve_modes
+    from cemsim.reference import match_modes, reference_modes
+    from cemsim.structure import build_structure, load_model
+
     start = time.perf_counter()
     steps = _Steps(13, progress)
     definition = load_model(model)
@@ -727,8 +749,9 @@ def reproduce(out="reproduction", progress=True, model=None):
     }
     (out / "report.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (out / "results.json").write_text(json.dumps(results, indent=2), encoding="utf-8")
+    summary = None
     if progress:
         passed = sum(1 for m in matches if m.within_tolerance)
-        print(f"cemsim reproduce: {len(modes)} modes below 30 Hz; {passed}/{len(matches)} Table 2.1 modes "
-              f"within tolerance; report written to {out / 'report.md'} ({elapsed:.1f} s)")
-    return results
+        summary = (f"cemsim reproduce: {len(modes)} modes below 30 Hz; {passed}/{len(matches)} Table 2.1 modes "
+                   f"within tolerance; report written to {final / 'report.md'} ({elapsed:.1f} s)")
+    return results, summary

@@ -176,8 +176,13 @@ class SensitivityResult:
         ax.set_title(f"{self.model}: each parameter moved alone (bounds clip the step)", fontsize=9)
         ax.legend(fontsize=8, loc="lower right")
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        from cemsim.io.atomic import atomic_path
+
+        try:
+            with atomic_path(path) as tmp:
+                fig.savefig(tmp, dpi=110)
+        finally:
+            plt.close(fig)
         return path
 
 

@@ -38,6 +38,7 @@ import numpy as np
 from exudyn.rigidBodyUtilities import RotationMatrix2RotationVector, RotationVector2G, RotationVector2RotationMatrix
 
 from cemsim.errors import CemsimError
+from cemsim.io.signals import watching
 from cemsim.structure.exudyn_system import ExudynSystem
 
 __all__ = ["DynamicRun", "FullModel"]
@@ -232,7 +233,7 @@ class FullModel:
         def pre_step(mbs_, t):
             try:
                 return _pre_step(mbs_, t)
-            except Exception as exc:  # exudyn swallows the traceback: keep it for the error message
+            except BaseException as exc:  # exudyn swallows the traceback (and a KeyboardInterrupt): keep it
                 state["error"] = exc
                 return False
 
@@ -254,19 +255,24 @@ class FullModel:
         settings = self._settings(h, n_samples * steps_per_sample, spectral_radius, newton_tolerance)
         printing = exu.config.printToConsole
         t0 = time.perf_counter()
-        try:
-            exu.config.printToConsole = _VERBOSE
-            ok = mbs.SolveDynamic(settings)
-        except Exception as exc:  # exudyn raises RuntimeError/ValueError from its C++ core
-            if "error" in state:
-                raise state["error"] from exc
-            raise CemsimError(f"exudyn's time integration failed: {exc}") from exc
-        finally:
-            exu.config.printToConsole = printing
-            mbs.SetPreStepUserFunction(0)
+        with watching() as watch:  # exudyn swallows Ctrl-C: it stops early and returns, or raises its own error
+            try:
+                exu.config.printToConsole = _VERBOSE
+                ok = mbs.SolveDynamic(settings)
+            except Exception as exc:  # exudyn raises RuntimeError/ValueError/SystemError from its C++ core
+                watch.check()
+                if "error" in state:
+                    raise state["error"] from exc
+                raise CemsimError(f"exudyn's time integration failed: {' '.join(str(exc).split())}") from exc
+            finally:
+                exu.config.printToConsole = printing
+                mbs.SetPreStepUserFunction(0)
+            watch.check()
+        if isinstance(state.get("error"), KeyboardInterrupt):  # SIGINT/SIGTERM in the callback
+            raise state["error"]
         wall = time.perf_counter() - t0
         if not ok:
             raise CemsimError("exudyn's time integration did not converge")
         if state["next"] != n_samples:
-            raise CemsimError(f"internal: {state['next']} of {n_samples} samples were taken")
+            raise CemsimError(f"exudyn's time integration stopped after {state['next']} of {n_samples} samples")
         return DynamicRun(n_samples * sample_period, wall, state["callback"], h, n_samples * steps_per_sample)

@@ -45,11 +45,13 @@ def check_image_path(out):
 
 def _save(plt, fig, out, dpi):
     from cemsim.errors import CemsimError
+    from cemsim.io.atomic import atomic_path
 
     out = Path(out)
     try:
         check_image_path(out)
-        fig.savefig(out, dpi=dpi)
+        with atomic_path(out) as tmp:  # an interrupted run leaves an earlier picture intact
+            fig.savefig(tmp, dpi=dpi)
     except (OSError, ValueError) as exc:
         raise CemsimError(f"cannot write {out}: {exc}") from None
     finally:

@@ -36,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["McapSink", "MemorySink", "NullSink", "RecordingContents", "TOPICS", "check_mcap_path", "read_mcap",
+__all__ = ["McapSink", "MemorySink", "NullSink", "RawRecording", "RecordingContents", "TOPICS", "check_mcap_path",
+           "read_mcap", "read_records",
            "record", "scene_schema", "write_mcap"]
 
 IN = 0.0254
@@ -179,6 +180,10 @@ class MemorySink(NullSink):
 class McapSink(NullSink):
     """Writes an MCAP file: JSON messages, jsonschema schemas, zstd-compressed chunks, with a summary and index.
 
+    The file is written to a temporary file beside ``path`` and renamed onto it by :meth:`close`
+    (:mod:`cemsim.io.atomic`); :meth:`abort` removes it: an earlier recording at ``path`` stays intact until the
+    new one is complete.
+
     Parameters
     ----------
     path : str or Path
@@ -190,9 +195,12 @@ class McapSink(NullSink):
         mcap = _mcap()
         from mcap.writer import CompressionType, Writer
 
+        from cemsim.io.atomic import atomic_open
+
         del mcap
         self.path = Path(path)
-        self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close()
+        self._output = atomic_open(self.path, "wb")
+        self._file = self._output.__enter__()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="cemsim")
         self._channels = {}
@@ -217,10 +225,22 @@ class McapSink(NullSink):
         self._writer.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
 
     def close(self):
+        """Finish the file (summary, index, footer) and rename it onto ``path``."""
         if self._file is not None:
-            self._writer.finish()
-            self._file.close()
             self._file = None
+            try:
+                self._writer.finish()
+            except BaseException as exc:
+                self._output.__exit__(type(exc), exc, exc.__traceback__)
+                raise
+            self._output.__exit__(None, None, None)
+
+    def abort(self):
+        """Drop the file being written (an earlier file at ``path`` stays as it was)."""
+        if self._file is not None:
+            self._file = None
+            exc = RuntimeError("recording aborted")
+            self._output.__exit__(RuntimeError, exc, None)
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -474,8 +494,7 @@ def write_mcap(path, result, structure=None, modes=None, **options):
     try:
         written = record(result, sink, structure, modes, **options)
     except BaseException:
-        sink.close()
-        path.unlink(missing_ok=True)  # no half-written recording is left behind
+        sink.abort()  # no half-written recording is left behind, an earlier one at the path stays
         raise
     sink.close()
     return {"path": str(path), "bytes": path.stat().st_size, "topics": written}
@@ -501,6 +520,9 @@ class RecordingContents:
         (m, 2), ``line_types`` component -> type, ``magnification``; empty without the channel.
     metadata : dict
         name -> dict of the metadata records.
+    recovery : dict
+        How the file was read (:func:`read_records`): ``complete`` (False for a cut or damaged file), ``bytes``,
+        ``bytes_lost`` (after the last complete record), ``messages`` recovered, ``last_log_time_ns``, ``error``.
     """
 
     channels: dict
@@ -508,50 +530,133 @@ class RecordingContents:
     schemas: dict
     scene: dict
     metadata: dict
+    recovery: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RawRecording:
+    """The records of an MCAP file, undecoded (:func:`read_records`): ``messages`` is a list of
+    ``(schema, channel, message)`` of the ``mcap`` package in log-time order; ``metadata`` name -> dict."""
+
+    messages: list
+    metadata: dict
+    recovery: dict
+
+
+def read_records(path, topics=None):
+    """The messages and metadata of an MCAP file, recovering what a cut or damaged file holds.
+
+    The file is read front to back (``mcap``'s stream reader, chunk CRCs checked): a file whose writer was killed
+    before it finished (no summary, no footer, a last chunk cut short) gives every message of its complete chunks.
+    What could not be read is counted in ``recovery`` and announced by a warning. Independent of the message
+    encoding: decoding is the caller's.
+
+    Raises
+    ------
+    cemsim.errors.CemsimError
+        When the file cannot be read at all (missing, not a regular file, not an MCAP file).
+    """
+    import warnings
+
+    from cemsim.errors import CemsimError, ModelFileError
+    from cemsim.io.files import check_regular
+
+    _mcap()
+    from mcap.records import Channel, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    try:
+        size = check_regular(path, what="recording").st_size
+    except ModelFileError as exc:
+        raise CemsimError(str(exc)) from None
+    wanted = None if topics is None else ({topics} if isinstance(topics, str) else set(topics))
+    schemas, channels, messages, meta = {}, {}, [], {}
+    good_end, complete, error = 0, False, None
+    try:
+        with open(path, "rb") as f:
+            reader = StreamReader(f, validate_crcs=True, record_size_limit=max(size, 1))
+            stream = reader._stream  # its byte count marks the end of the last complete record
+            try:
+                for rec in reader.records:
+                    if isinstance(rec, Schema):
+                        schemas[rec.id] = rec
+                    elif isinstance(rec, Channel):
+                        channels[rec.id] = rec
+                    elif isinstance(rec, Message):
+                        channel = channels.get(rec.channel_id)
+                        if channel is None:
+                            raise ValueError(f"message on channel {rec.channel_id}, which has no channel record")
+                        if wanted is None or channel.topic in wanted:
+                            messages.append((schemas.get(channel.schema_id), channel, rec))
+                    elif isinstance(rec, Metadata):
+                        meta[rec.name] = dict(rec.metadata)
+                    elif isinstance(rec, Footer):
+                        complete = True
+                    good_end = stream.count
+            except Exception as exc:  # a cut or damaged file: EndOfFile, struct.error, a bad CRC, zstd errors ...
+                if not good_end:
+                    raise CemsimError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
+                kind = "struct.error" if type(exc).__name__ == "error" else type(exc).__name__
+                error = f"{kind}: {' '.join(str(exc).split())}" if str(exc) else kind
+    except OSError as exc:
+        raise CemsimError(f"cannot read {path}: {exc.strerror or exc}") from None
+    messages.sort(key=lambda m: m[2].log_time)  # stable: the file order within one log time
+    lost = 0 if complete else max(size - good_end, 0)
+    recovery = {"complete": complete, "bytes": size, "bytes_lost": lost, "messages": len(messages),
+                "last_log_time_ns": messages[-1][2].log_time if messages else None, "error": error}
+    if not complete:
+        last = recovery["last_log_time_ns"]
+        warnings.warn(f"{path}: the recording is incomplete (cut short or damaged: "
+                      f"{error or 'no footer'}); recovered {len(messages)} messages from its complete chunks"
+                      + (f", up to log time {last / 1e9:.3f} s" if last is not None else "")
+                      + f"; {lost} of {size} bytes ({100 * lost / max(size, 1):.1f} %) could not be read", stacklevel=2)
+    return RawRecording(messages, meta, recovery)
 
 
 def read_mcap(path, topics=None):
-    """Read an MCAP file written by :func:`write_mcap` back into arrays (see :class:`RecordingContents`)."""
+    """Read an MCAP file written by :func:`write_mcap` back into arrays (see :class:`RecordingContents`).
+
+    A cut recording (a writer killed before it finished) gives what its complete chunks hold, with a warning and
+    ``recovery`` saying how much was lost (:func:`read_records`).
+    """
     from cemsim.errors import CemsimError
 
-    _mcap()
-    from mcap.reader import make_reader
-
+    raw = read_records(path, topics)
     path = Path(path)
     numeric, units, schemas = {}, {}, {}
+    meta = raw.metadata
     scene = {"log_time_ns": [], "points": {}, "indices": {}, "line_types": {}}
     try:
-        with open(path, "rb") as f:
-            reader = make_reader(f)
-            meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-            for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
-                topic = channel.topic
-                if topic not in schemas:
-                    schemas[topic] = (schema.name, json.loads(schema.data)) if schema else (None, None)
-                    units[topic] = channel.metadata.get("units")
-                msg = json.loads(message.data)
-                if schema is not None and schema.name == SCENE_SCHEMA:
-                    scene["log_time_ns"].append(message.log_time)
-                    entity = msg["entities"][0]
-                    comps = next(kv["value"] for kv in entity["metadata"] if kv["key"] == "components").split(",")
-                    scene["magnification"] = float(next(kv["value"] for kv in entity["metadata"]
-                                                        if kv["key"] == "magnification"))
-                    for comp, line in zip(comps, entity["lines"]):
-                        scene["points"].setdefault(comp, []).append([[p["x"], p["y"], p["z"]]
-                                                                     for p in line["points"]])
-                        scene["indices"][comp] = np.asarray(line["indices"], int).reshape(-1, 2)
-                        scene["line_types"][comp] = line["type"]
-                    continue
-                ch = numeric.setdefault(topic, {"log_time_ns": []})
-                ch["log_time_ns"].append(message.log_time)
-                for k, v in msg.items():
-                    ch.setdefault(k, []).append(v)
-    except OSError as exc:
-        raise CemsimError(f"cannot read {path}: {exc}") from None
+        for schema, channel, message in raw.messages:
+            topic = channel.topic
+            if topic not in schemas:
+                schemas[topic] = (schema.name, json.loads(schema.data)) if schema else (None, None)
+                units[topic] = channel.metadata.get("units")
+            msg = json.loads(message.data)
+            if schema is not None and schema.name == SCENE_SCHEMA:
+                scene["log_time_ns"].append(message.log_time)
+                entity = msg["entities"][0]
+                comps = next(kv["value"] for kv in entity["metadata"] if kv["key"] == "components").split(",")
+                scene["magnification"] = float(next(kv["value"] for kv in entity["metadata"]
+                                                    if kv["key"] == "magnification"))
+                for comp, line in zip(comps, entity["lines"]):
+                    scene["points"].setdefault(comp, []).append([[p["x"], p["y"], p["z"]]
+                                                                 for p in line["points"]])
+                    scene["indices"][comp] = np.asarray(line["indices"], int).reshape(-1, 2)
+                    scene["line_types"][comp] = line["type"]
+                continue
+            ch = numeric.setdefault(topic, {"log_time_ns": []})
+            ch["log_time_ns"].append(message.log_time)
+            for k, v in msg.items():
+                ch.setdefault(k, []).append(v)
+    except (ValueError, KeyError, TypeError, StopIteration, AttributeError) as exc:  # a message not of cemsim's
+        raise CemsimError(f"{path}: a message on {topic} is not one cemsim wrote ({type(exc).__name__}: "
+                          f"{exc})") from None
     channels = {topic: {k: np.asarray(v) for k, v in ch.items()} for topic, ch in numeric.items()}
     if scene["log_time_ns"]:
         scene["log_time_ns"] = np.asarray(scene["log_time_ns"])
         scene["points"] = {k: np.asarray(v, float) for k, v in scene["points"].items()}
     else:
         scene = {}
-    return RecordingContents(channels, units, schemas, scene, meta)
+    return RecordingContents(channels, units, schemas, scene, meta, raw.recovery)

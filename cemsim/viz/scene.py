@@ -314,11 +314,13 @@ def export_glb(structure, path, *, up="y", modes=None, mode_numbers=(), scale=No
             mesh.vertices = np.column_stack([v[:, 0], v[:, 2], -v[:, 1]])  # a proper rotation: windings stay
     data = (meshes["model"].export(file_type="glb") if len(meshes) == 1
             else trimesh.Scene(meshes).export(file_type="glb"))
+    from cemsim.io.atomic import write_bytes
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(data)
     except OSError as exc:
         raise CemsimError(f"cannot write {path}: {exc}") from None
+    write_bytes(path, data)  # atomic: an earlier file at the path survives a failed write
     return path
 
 
@@ -591,11 +593,13 @@ def mode_shape_html(structure, modes, mode_numbers, path, *, scale=None, n_frame
     page = _PAGE.format(title=html.escape(f"{structure.name} mode shapes {', '.join(map(str, mode_numbers))}"),
                         legend=legend, viewer_js=_viewer_js(),
                         commands=json.dumps([base64.b64encode(c).decode("ascii") for c in commands]))
+    from cemsim.io.atomic import write_text
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(page, encoding="utf-8")
     except OSError as exc:
         raise CemsimError(f"cannot write {path}: {exc}") from None
+    write_text(path, page)  # atomic: an earlier page at the path survives a failed write
     return path, frames
 
 
@@ -630,13 +634,24 @@ def decode_page_commands(text):
 def live_view(structure, modes=None, mode_numbers=(), *, scale=None, n_frames=24, fps=24, cables=False, open=True):
     """Draw the model (and animate mode shapes) in a live meshcat viewer; returns the ``meshcat.Visualizer``.
 
-    Starts meshcat's own local server (zmq on tcp://127.0.0.1:6000, the page on http://127.0.0.1:7000/static/,
-    loopback only). With modes, the drawing is the one of :func:`mode_shape_html`; without, the mesh of
-    :func:`truss_mesh`. Not used by the tests (it needs the server and a browser).
+    Starts a meshcat server that listens on 127.0.0.1 only (:mod:`cemsim.viz.meshcat_server`: zmq on
+    tcp://127.0.0.1:6000, the page on http://127.0.0.1:7000/static/, the next free ports if busy; meshcat's own
+    server would serve the page on every interface). ``vis.window.server_proc`` is the server process (terminated
+    at exit). With modes, the drawing is the one of :func:`mode_shape_html`; without, the mesh of
+    :func:`truss_mesh`.
     """
-    import meshcat
+    import atexit
 
-    vis = meshcat.Visualizer()
+    import meshcat
+    from meshcat.visualizer import ViewerWindow
+
+    from cemsim.viz.meshcat_server import start_server
+
+    proc, zmq_url, _ = start_server()
+    atexit.register(lambda: (proc.poll() is None and proc.terminate(), proc.wait()))
+    window = ViewerWindow(zmq_url=zmq_url, start_server=False, server_args=[])
+    window.server_proc = proc
+    vis = meshcat.Visualizer(window=window)
     if open:
         vis.open()
     if modes is not None and len(mode_numbers):
