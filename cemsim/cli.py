@@ -14,7 +14,7 @@ import math
 import sys
 from pathlib import Path
 
-from cemsim.errors import CemsimError, check_writable
+from cemsim.errors import CemsimError, check_writable, naming
 
 __all__ = ["main"]
 
@@ -716,7 +716,10 @@ def _loop_setup(args):
     modes = solve_modes(structure)
     if controller is None:
         controller = controller_from(args.controller, modes=modes)
-    plant = evaluation_plant(modes, controller.plant, controller.layout, controller.sample_rate_hz)
+    try:
+        plant = evaluation_plant(modes, controller.plant, controller.layout, controller.sample_rate_hz)
+    except CemsimError as exc:  # e.g. a saved controller's damper layout: name the file it came from
+        raise naming(exc, args.controller) from None
     intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
     return structure, modes, controller, plant, intensity
 

@@ -25,8 +25,16 @@ from cemsim.errors import StructureError
 from cemsim.structure.assembly import cross_matrix
 from cemsim.structure.model import StructuralModel
 
-__all__ = ["EigenSolver", "ElementEnergy", "Modes", "dense_eigh", "eigsh_shift_invert", "mac",
-           "solve_modes"]
+__all__ = ["EigenSolver", "ElementEnergy", "Modes", "RESIDUAL_TOLERANCE", "dense_eigh", "eigen_residuals",
+           "eigsh_shift_invert", "mac", "solve_modes"]
+
+#: Largest relative residual (:func:`eigen_residuals`) of an eigenpair :func:`solve_modes` returns: it bounds the
+#: relative error of omega^2 (that of the frequency is half of it: 5e-5, beyond the 3-4 digits of any table
+#: compared). Measured: the CEM's modes below 30 Hz at the default shift 8e-8 at most; conftest's free truss 1.2e-5
+#: (frequency error 2e-7); a pendulum on a 1e-6-kg cable 13 decades stiffer (tests/test_closed_form.py) 7e-6,
+#: the round-off of K phi against its lightest masses; the free truss 1000 times stiffer 1.4 at the default shift
+#: (frequency errors to 3e-2), 9e-9 at a shift of fmax / 8.
+RESIDUAL_TOLERANCE = 1e-4
 
 #: ``solver(K, M, k, sigma) -> (omega2, phi)``: the k eigenpairs of K phi = omega2 M phi nearest sigma,
 #: ascending, phi M-normalized (columns).
@@ -271,6 +279,31 @@ def element_energy(structure, phi):
                          np.vstack(se), np.vstack(sg))
 
 
+def eigen_residuals(K, M, omega2, phi):
+    """Relative residuals of eigenpairs of K phi = omega^2 M phi (phi M-normalized, columns).
+
+    rho_i = ||K phi_i - omega2_i M phi_i||_{M^-1} / (|omega2_i| + lambda_0): the M^-1 norm of the residual bounds
+    the distance of omega2_i to an exact eigenvalue (for phi_i^T M phi_i = 1), so rho_i bounds its relative error.
+    lambda_0 = sqrt(eps) ||K||_1 / ||M||_1 is the level below which an eigenvalue is numerically zero (a free body's
+    rigid-body modes, whose residual cannot fall below the round-off of K phi).
+
+    Examples
+    --------
+    >>> import scipy.sparse as sp
+    >>> K, M = sp.diags([2.0, 8.0]), sp.diags([2.0, 2.0])
+    >>> bool(eigen_residuals(K, M, np.array([1.0, 4.0]), np.diag([2 ** -0.5, 2 ** -0.5])).max() < 1e-15)
+    True
+    """
+    K, M = sp.csc_matrix(K), sp.csc_matrix(M)
+    R = K @ phi - (M @ phi) * omega2
+    solve = spla.factorized(M)
+    norm = np.sqrt(np.abs(np.einsum("im,im->m", R, np.column_stack([solve(R[:, i]) for i in range(R.shape[1])])
+                                    if R.shape[1] else np.zeros_like(R))))
+    m_norm = spla.norm(M, 1)
+    floor = np.sqrt(np.finfo(float).eps) * spla.norm(K, 1) / m_norm if m_norm > 0 else 0.0
+    return norm / (np.abs(omega2) + floor)
+
+
 def solve_modes(structure: StructuralModel, fmax=30.0, solver: EigenSolver | None = None, shift_hz=0.05,
                 max_modes=None, expected_modes=None):
     """All modes of ``structure`` below ``fmax`` (Hz), mass-normalized.
@@ -284,7 +317,10 @@ def solve_modes(structure: StructuralModel, fmax=30.0, solver: EigenSolver | Non
         Eigen solver; default :func:`eigsh_shift_invert` (or :func:`dense_eigh` below 60 DOF).
     shift_hz : float
         The shift is sigma = -(2 pi shift_hz)^2 (rad^2/s^2): negative, so K - sigma M is positive definite
-        even for a free structure.
+        even for a free structure. Every eigenpair's relative residual (:func:`eigen_residuals`) is checked
+        against :data:`RESIDUAL_TOLERANCE`; above it the solution is repeated with a shift of fmax / 8 and then
+        fmax / 2 (a stiff model loses precision in K - sigma M when |sigma| is tiny against its highest
+        eigenvalues), and a StructureError is raised when none meets it.
     max_modes : int, optional
         Safety cap on the number of modes (default: all DOFs).
     expected_modes : int, optional
@@ -295,28 +331,58 @@ def solve_modes(structure: StructuralModel, fmax=30.0, solver: EigenSolver | Non
     ------
     StructureError
         For a structure with negative stiffness (unstable static state) or, when it is suspended, with
-        zero-frequency mechanisms (not supported).
+        zero-frequency mechanisms (not supported), or when no shift gives eigenpairs within
+        :data:`RESIDUAL_TOLERANCE`.
     """
     if not fmax > 0:
         raise ValueError(f"fmax must be positive, not {fmax}")
     K = structure.K
     M = structure.M
-    ndof = K.shape[0]
     if solver is None:
-        solver = dense_eigh if ndof < 60 else eigsh_shift_invert
+        solver = dense_eigh if K.shape[0] < 60 else eigsh_shift_invert
+    tried = []
+    for shift in dict.fromkeys((float(shift_hz), fmax / 8.0, fmax / 2.0)):
+        w2, phi = _solve(structure, fmax, solver, shift, max_modes, expected_modes)
+        kept = w2 <= (_TWO_PI * fmax) ** 2  # the pairs returned
+        rho = eigen_residuals(K, M, w2[kept], phi[:, kept])
+        worst = int(np.argmax(rho)) if rho.size else 0
+        tried.append((shift, float(rho[worst]) if rho.size else 0.0, worst))
+        if not rho.size or rho[worst] <= RESIDUAL_TOLERANCE:
+            break
+    else:
+        raise StructureError(f"model {structure.name!r}: inaccurate eigenpairs: relative residual "
+                             + "; ".join(f"{r:.2g} (mode {i + 1}) at shift {s:g} Hz" for s, r, i in tried)
+                             + f", above {RESIDUAL_TOLERANCE:g}")
+    return _checked_modes(structure, fmax, w2, phi)
+
+
+def _solve(structure, fmax, solver, shift_hz, max_modes, expected_modes):
+    """Eigenpairs up to beyond ``fmax`` at the shift of ``shift_hz`` (Hz), M-normalized."""
+    K = structure.K
+    M = structure.M
+    ndof = K.shape[0]
     sigma = -(_TWO_PI * shift_hz) ** 2
     limit = (_TWO_PI * fmax) ** 2
     cap = ndof if max_modes is None else min(max_modes, ndof)
     k = min(cap, int(expected_modes) + 8 if expected_modes else 40)
     while True:
         kk = k if solver is dense_eigh or k < ndof - 1 else ndof - 2
-        w2, phi = solver(K, M, kk, sigma)
+        try:
+            w2, phi = solver(K, M, kk, sigma)
+        except (spla.ArpackError, np.linalg.LinAlgError, RuntimeError) as exc:  # ARPACK, SuperLU, LAPACK
+            raise StructureError(f"model {structure.name!r}: the eigen solution failed at the shift of {shift_hz:g} "
+                                 f"Hz: {' '.join(str(exc).split())}") from None
         if w2[-1] > limit or kk >= cap or kk >= ndof - 2:
             break
         k = min(cap, 2 * k)
     # mass-normalize (solvers usually do; enforce it)
     norms = np.sqrt(np.einsum("im,im->m", phi, M @ phi))
-    phi = phi / norms
+    return w2, phi / norms
+
+
+def _checked_modes(structure, fmax, w2, phi):
+    """The :class:`Modes` below ``fmax`` after the checks of :func:`solve_modes` (negative stiffness, mechanisms)."""
+    limit = (_TWO_PI * fmax) ** 2
     scale = max(abs(w2).max(), 1.0)
     if np.any(w2 < -1e-6 * scale - 1e-3):
         worst = int(np.argmin(w2))

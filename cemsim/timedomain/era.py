@@ -43,6 +43,10 @@ def h1_frf(u, y, fs, nperseg):
     if nperseg > u.shape[0]:
         raise CemsimError(f"nperseg {nperseg} is longer than the record ({u.shape[0]} samples)")
     m, p = u.shape[1], y.shape[1]
+    segments = (u.shape[0] - nperseg) // (nperseg // 2) + 1
+    if segments < m:
+        raise CemsimError(f"an H1 estimate of {m} inputs needs at least {m} Welch segments; {segments} segments of "
+                          f"{nperseg} samples fit in the {u.shape[0]}-sample record")
     kw = dict(fs=fs, nperseg=nperseg)
     f = sg.csd(u[:, 0], u[:, 0], **kw)[0]
     # scipy: csd(a, b) = E[conj(A) B]; Guu[i, j] = E[U_i conj(U_j)], Gyu[i, j] = E[Y_i conj(U_j)]; H Guu = Gyu
@@ -53,7 +57,12 @@ def h1_frf(u, y, fs, nperseg):
             Guu[:, i, j] = sg.csd(u[:, j], u[:, i], **kw)[1]
         for i in range(p):
             Gyu[:, i, j] = sg.csd(u[:, j], y[:, i], **kw)[1]
-    H = np.linalg.solve(np.transpose(Guu, (0, 2, 1)), np.transpose(Gyu, (0, 2, 1)))
+    try:
+        H = np.linalg.solve(np.transpose(Guu, (0, 2, 1)), np.transpose(Gyu, (0, 2, 1)))
+    except np.linalg.LinAlgError:
+        raise CemsimError(f"the inputs' cross-spectral matrix is singular ({segments} Welch segments of {nperseg} "
+                          f"samples for {m} inputs): the inputs are not independent, or the record is too "
+                          "short") from None
     return f, np.transpose(H, (0, 2, 1))
 
 

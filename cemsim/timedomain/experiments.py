@@ -383,13 +383,26 @@ class FrfResult:
     modes: list  # dicts: report_mode, model_hz, model_zeta_pct, era_hz, era_zeta_pct
     f_hz: np.ndarray = field(repr=False)
     frf: np.ndarray = field(repr=False)
+    nperseg: int = 0  # Welch segment of the H1 estimate (samples)
 
     def as_dict(self):
         return _summary(self)
 
 
+#: Welch segments of the H1 estimate per input at least (an 8-input estimate inverts an 8 x 8 cross-spectral matrix
+#: averaged over the segments: fewer than 8 leave it singular, a few more keep it well conditioned).
+MIN_AVERAGES_PER_INPUT = 2
+#: Welch segment lengths :func:`frf_test` chooses from (samples), longest first.
+SEGMENT_CHOICES = (16384, 8192, 4096, 2048, 1024)
+
+
+def welch_averages(n, nperseg):
+    """Number of Welch segments of ``nperseg`` samples, 50 % overlap, in ``n`` samples."""
+    return 0 if n < nperseg else (n - nperseg) // (nperseg // 2) + 1
+
+
 @_one_blas_thread
-def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s=600.0, nperseg=16384,
+def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s=600.0, nperseg=None,
              order=120, hankel_blocks=40, gain=1.0, delay="sample", band_hz=(0.2, 20.0), era_band_hz=12.5, seed=None):
     """Closed-loop random test -> H1 FRF (thruster disturbances -> accelerometers) -> ERA (report §3.3.5).
 
@@ -399,10 +412,12 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
         Table 2.1 mode numbers whose closed-loop damping is identified.
     duration_s : float
         Record length (s).
-    nperseg : int
+    nperseg : int, optional
         Welch segment (samples, even): frequency resolution fs/nperseg. The H1 estimate is biased (leakage) at
         lightly damped loop modes that ring longer than a segment; 16384 samples (47 s at 350 Hz, 24 averages in
-        600 s) keeps it small.
+        600 s) keeps it small. Default: the longest of :data:`SEGMENT_CHOICES` that gives at least
+        :data:`MIN_AVERAGES_PER_INPUT` segments per input (16384 for 600 s, 4096 for 120 s); an H1 estimate of
+        m inputs from fewer than m segments has a singular cross-spectral matrix.
     order, hankel_blocks : int
         ERA model order and block rows (= columns) of its Hankel matrix. Defaults measured on H2/LQG A1.4, 600 s,
         seeds 1-4 (model 14.82 / 5.16 / 10.41 %): modes 7 / 8 / 9 identified at 14.87-14.98 / 5.16-5.57 /
@@ -420,11 +435,22 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     """
     from cemsim.timedomain.era import era_modes, frf_markov, h1_frf
 
+    dt = controller.discrete.dt
+    m = controller.discrete.noutputs  # the thruster disturbances are the FRF's inputs
+    need = MIN_AVERAGES_PER_INPUT * m
+    if nperseg is None:
+        shortest = SEGMENT_CHOICES[-1]
+        duration_s = _record_length("duration_s", duration_s,
+                                    math.ceil((shortest + (need - 1) * shortest // 2) * dt * 10) / 10,
+                                    f"an H1 estimate of {m} inputs from {need} Welch segments of {shortest} samples")
+        n = int(round(duration_s / dt))
+        nperseg = next(s for s in SEGMENT_CHOICES if welch_averages(n, s) >= need)
     if not (isinstance(nperseg, (int, np.integer)) and nperseg >= 16 and nperseg % 2 == 0):
         raise CemsimError(f"nperseg must be an even number of samples >= 16, got {nperseg!r}")
-    dt = controller.discrete.dt
-    duration_s = _record_length("duration_s", duration_s, 2 * nperseg * dt,
-                                f"an H1 estimate from three {nperseg}-sample ({nperseg * dt:.3g}-s) Welch segments")
+    duration_s = _record_length("duration_s", duration_s,
+                                math.ceil((nperseg + (need - 1) * (nperseg // 2)) * dt * 10) / 10,
+                                f"an H1 estimate of {m} inputs from {need} {nperseg}-sample "
+                                f"({nperseg * dt:.3g}-s) Welch segments")
     meas = list(controller.discrete.input_labels)
     loop = digital_loop(plant, controller, outputs=(), gain=gain, delay=delay)
     if not loop.is_stable():
@@ -440,7 +466,8 @@ def frf_test(plant, controller, intensity, report_modes=(7, 8, 9), *, duration_s
     era = era_modes(frf_markov(H[:k_max + 1]), 1.0 / (2 * k_max * df), int(order), int(hankel_blocks),
                     int(hankel_blocks))
     rows = _era_rows(era, _model_loop_modes(plant, controller, loop, delay, report_modes))
-    return FrfResult(controller=controller.name, duration_s=duration_s, order=era.order, modes=rows, f_hz=f, frf=H)
+    return FrfResult(controller=controller.name, duration_s=duration_s, order=era.order, modes=rows, f_hz=f, frf=H,
+                     nperseg=int(nperseg))
 
 
 @dataclass(frozen=True)
