@@ -456,7 +456,7 @@ def test_simulate_cli_bad_input_exits_2(argv, words, capsys):
     (["--duration", "1e-6"], "too short"),
     (["--duration", "1e12"], "longer than the 3600 s"),
     (["--test", "cpot", "--duration", "1"], "a CPOT growth measurement needs at least 20 s"),
-    (["--test", "frf", "--duration", "30"], "three 16384-sample (46.8-s) Welch segments needs at least"),
+    (["--test", "frf", "--duration", "20"], "8 inputs from 16 Welch segments of 1024 samples needs at least 24.9 s"),
     (["--seed", "-1"], "seed must be an integer >= 0"),
 ])
 def test_simulate_cli_record_lengths_and_seed(tmp_path, a14, options, words, capsys):
