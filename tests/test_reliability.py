@@ -344,6 +344,14 @@ def _object_member(_):
     return buf.getvalue()
 
 
+def _huge_header(_):  # a few bytes that ask numpy for 8 PB
+    import io
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10 ** 9, 10 ** 6)})
+    return buf.getvalue() + bytes(64)
+
+
 def _bad_crc(saved, tmp_path):
     data = bytearray(saved.read_bytes())
     with zipfile.ZipFile(saved) as zf:
@@ -355,9 +363,13 @@ def _bad_crc(saved, tmp_path):
 
 
 @pytest.mark.parametrize("make, words", [
-    (lambda t, s: _zip_variant(t, s, "object.npz", "A.npy", _object_member), ["A:", "Object arrays"]),
+    (lambda t, s: _zip_variant(t, s, "object.npz", "A.npy", _object_member), ["A:", "Python objects"]),
     (lambda t, s: _bad_crc(s, t), ["A:", "CRC"]),
-    (lambda t, s: _zip_variant(t, s, "cut_member.npz", "A.npy", lambda b: b[:len(b) // 2]), ["A:", "EOF"]),
+    (lambda t, s: _zip_variant(t, s, "cut_member.npz", "A.npy", lambda b: b[:len(b) // 2]), ["A:", "more than its"]),
+    (lambda t, s: _zip_variant(t, s, "huge.npz", "A.npy", _huge_header), ["A:", "(1000000000, 1000000)"]),
+    (lambda t, s: _zip_variant(t, s, "header.npz", "A.npy", lambda b: b.replace(b"'shape'", b"'shape'(", 1)),
+     ["A:", "unreadable archive member"]),
+    (lambda t, s: _zip_variant(t, s, "raw.npz", "A.npy", lambda b: b"not an array"), ["A:", "unreadable"]),
     (lambda t, s: t.joinpath("cut.npz").write_bytes(s.read_bytes()[:500]) and t / "cut.npz", ["not a readable"]),
     (lambda t, s: _npz_variant(t, s, "zero_d.npz", lambda a: a.__setitem__("inputs", np.array("accel_1"))),
      ["inputs", "1-D array"]),

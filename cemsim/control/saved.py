@@ -11,6 +11,8 @@ whatever is wrong (:class:`~cemsim.errors.ModelFileError`).
 
 from __future__ import annotations
 
+import math
+import tokenize
 import zipfile
 import zlib
 from pathlib import Path
@@ -34,9 +36,10 @@ MAX_MEMBER_BYTES = 64 * 1024 * 1024
 MAX_ENTRY = 1e12
 MAX_STATES = 5000
 #: What reading a damaged archive member raises: a bad CRC (BadZipFile), a truncated or object member
-#: (ValueError, EOFError), a corrupt deflate stream (zlib.error), an I/O error.
+#: (ValueError, EOFError), a corrupt deflate stream (zlib.error), an I/O error, a .npy header numpy cannot parse
+#: (SyntaxError, tokenize.TokenError), an array too large for memory.
 _MEMBER_ERRORS = (zipfile.BadZipFile, ValueError, EOFError, zlib.error, OSError, NotImplementedError,
-                  RuntimeError)
+                  RuntimeError, SyntaxError, tokenize.TokenError, MemoryError)
 
 
 def save_controller(controller, path):
@@ -120,9 +123,33 @@ def _check_archive(path):
     if len(set(names)) != len(names):
         raise ModelFileError(path, None, "holds an archive member twice")
     for info in infos:
+        key = info.filename.removesuffix(".npy")
         if info.file_size > MAX_MEMBER_BYTES:
-            raise ModelFileError(path, info.filename.removesuffix(".npy"), f"archive member of "
-                                 f"{info.file_size / 2 ** 20:.0f} MiB, more than {MAX_MEMBER_BYTES / 2 ** 20:.0f} MiB")
+            raise ModelFileError(path, key, f"archive member of {info.file_size / 2 ** 20:.0f} MiB, more than "
+                                            f"{MAX_MEMBER_BYTES / 2 ** 20:.0f} MiB")
+        if info.filename.endswith(".npy"):
+            _check_npy_header(path, key, info)
+
+
+def _check_npy_header(path, key, info):
+    """The .npy header of an archive member, parsed before numpy reads the member: numpy allocates the array its
+    header declares (a few bytes can ask for terabytes) and its header parser raises whatever a damaged header
+    provokes. Any failure here is a malformed member."""
+    from numpy.lib import format as npy
+
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open(info) as fh:
+            version = npy.read_magic(fh)
+            shape, _, dtype = (npy.read_array_header_1_0(fh) if version == (1, 0) else
+                               npy.read_array_header_2_0(fh))
+    except Exception as exc:  # a damaged header: ValueError, SyntaxError, TokenError, BadZipFile, zlib.error ...
+        raise ModelFileError(path, key, f"unreadable archive member ({type(exc).__name__}: "
+                                        f"{' '.join(str(exc).split())[:120]})") from None
+    if dtype.hasobject:
+        raise ModelFileError(path, key, "archive member holds Python objects (a pickle), not numbers or text")
+    if math.prod(shape) * dtype.itemsize > info.file_size:
+        raise ModelFileError(path, key, f"archive member declares a {shape} array of {dtype}, more than its "
+                                        f"{info.file_size} bytes hold")
 
 
 def load_controller(path):
