@@ -1033,9 +1033,11 @@ def main(argv=None):
         try:
             status = _COMMANDS[args.command](args)
         except CemsimError as exc:
+            _close_progress_bars()
             print(f"cemsim: error: {_one_line(exc)}", file=sys.stderr)
             return 2
         except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM as cemsim.errors.Interrupted
+            _close_progress_bars()
             name = getattr(exc, "signal_name", "SIGINT")
             print(f"cemsim: {args.command} stopped by {name}: files it was writing were not replaced",
                   file=sys.stderr)
@@ -1045,6 +1047,14 @@ def main(argv=None):
     for text in dict.fromkeys(f"cemsim: warning: {_one_line(w.message)}" for w in caught):
         print(text, file=sys.stderr)
     return status
+
+
+def _close_progress_bars():
+    """End the progress bars a failed command left open, so that its message starts a line of its own."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", ())):
+        with contextlib.suppress(Exception):
+            bar.close()
 
 
 def _one_line(message):

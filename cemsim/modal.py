@@ -301,7 +301,9 @@ def eigen_residuals(K, M, omega2, phi):
                                     if R.shape[1] else np.zeros_like(R))))
     m_norm = spla.norm(M, 1)
     floor = np.sqrt(np.finfo(float).eps) * spla.norm(K, 1) / m_norm if m_norm > 0 else 0.0
-    return norm / (np.abs(omega2) + floor)
+    denominator = np.abs(omega2) + floor
+    with np.errstate(divide="ignore", invalid="ignore"):  # K = 0 (no stiffness at all): exact zero pairs are exact
+        return np.where(denominator > 0, norm / denominator, np.where(norm > 0, np.inf, 0.0))
 
 
 def solve_modes(structure: StructuralModel, fmax=30.0, solver: EigenSolver | None = None, shift_hz=0.05,
