@@ -14,7 +14,7 @@ import math
 import sys
 from pathlib import Path
 
-from cemsim.errors import CemsimError, check_writable
+from cemsim.errors import CemsimError, check_writable, naming
 
 __all__ = ["main"]
 
@@ -84,7 +84,7 @@ def _dask_client(args):
     try:
         if args.workers or args.scheduler:
             try:
-                from distributed import Client, LocalCluster
+                from distributed import Client
             except ImportError:
                 raise CemsimError("--workers/--scheduler need dask.distributed, a dependency of cemsim: reinstall "
                                   "cemsim with its dependencies (python -m pip install .)") from None
@@ -95,8 +95,9 @@ def _dask_client(args):
                     raise CemsimError(f"--scheduler {args.scheduler}: cannot connect to a dask scheduler there "
                                       f"({exc})") from None
             else:
-                cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+                from cemsim.parallel import local_cluster
+
+                cluster = local_cluster(args.workers)
                 client = Client(cluster)
         yield client
     finally:
@@ -872,12 +873,13 @@ def _openloop(args):
 
 def _design(args):
 
-    from cemsim.control import build_controller, controller_kind
+    from cemsim.control import build_controller, controller_kind, load_spec
     from cemsim.control.evaluate import evaluate_controller
     from cemsim.modal import solve_modes
     from cemsim.structure import build_structure
 
     kind = controller_kind(args.controller)  # a bad file fails before the (slow) structure is built
+    load_spec(args.controller)  # every key and value checked, before the structure too
     if args.auto_tune and kind != "h2":
         raise CemsimError(f"--auto-tune tunes the weights of an H2 specification; {args.controller} is {kind!r}")
     if args.tuned and kind != "h2":
@@ -935,10 +937,9 @@ def _design(args):
         controller = lvf_controller(design.spec)
         steps.advance()
         if args.save_spec:
-            try:
-                Path(args.save_spec).write_text(lvf_spec_toml(design.spec), encoding="utf-8")
-            except OSError as exc:
-                raise CemsimError(f"cannot write {args.save_spec}: {exc}") from None
+            from cemsim.io.atomic import write_text
+
+            write_text(args.save_spec, lvf_spec_toml(design.spec))
         extra["lvf_design"] = design.as_dict()
         text.append(design.summary())
         result = evaluate_controller(controller, structure, modes=modes)
@@ -1000,7 +1001,10 @@ def _loop_setup(args):
     if controller is None:
         controller = controller_from(args.controller, modes=modes)
     steps.advance()
-    plant = evaluation_plant(modes, controller.plant, controller.layout, controller.sample_rate_hz)
+    try:
+        plant = evaluation_plant(modes, controller.plant, controller.layout, controller.sample_rate_hz)
+    except CemsimError as exc:  # e.g. a saved controller's damper layout: name the file it came from
+        raise naming(exc, args.controller) from None
     steps.advance()
     intensity = open_loop_rms(structure, modes=modes)["disturbance_intensity"]
     steps.advance()
@@ -1049,10 +1053,10 @@ def _simulate(args):
         meas = ref.get("measured_closed_loop") or {}
         for k, v in r.rms_arcsec.items():
             p = r.predicted_arcsec[k]
-            print(f"{k + ' (arc-sec)':<15} {v:10.2f} {p:11.2f} {v / p:8.3f} {meas.get(k, float('nan')):13.2f}")
+            print(f"{k + ' (arc-sec)':<15} {v:10.2f} {p:11.2f} {_ratio(v, p):>8} {meas.get(k, float('nan')):13.2f}")
         mv = ref.get("measured_volts") or [float("nan")] * 8
-        for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):
-            print(f"{'u' + str(j + 1) + ' (V)':<15} {v:10.4f} {p:11.4f} {v / p:8.3f} {mv[j]:13.4f}")
+        for j, (v, p) in enumerate(zip(r.rms_volts, r.predicted_volts)):  # a zero-gain loop (LVF 1.1 u6): 0 / 0
+            print(f"{'u' + str(j + 1) + ' (V)':<15} {v:10.4f} {p:11.4f} {_ratio(v, p):>8} {mv[j]:13.4f}")
         if args.uff:
             print(f"wrote {out['uff']}: time histories (UFF 58, SI) of the LOS, commands, disturbances and "
                   "accelerometers")
@@ -1129,6 +1133,11 @@ def _simulate(args):
     return 0
 
 
+def _ratio(a, b):
+    """a / b to three decimals, or "-" where b is zero (a loop of zero gain commands nothing)."""
+    return f"{a / b:.3f}" if b else "-"
+
+
 def _comma_items(text, option, what, example):
     """The items of a comma-separated option value; an empty item (``7,,8``, ``""``) is an error naming it."""
     items = [x.strip() for x in str(text).split(",")]
@@ -1162,6 +1171,9 @@ def _whatif(args):
                                          (70.0, 72.5, 75.0, 77.5, 79.5), layout)
     elif args.study == "loss":
         scales = _values(args.values, "loss-factor scales") if args.values is not None else (0.5, 1.0, 1.5, 2.0)
+        if not all(0 < v <= whatif.MAX_SCALE for v in scales):
+            raise CemsimError(f"--values: a loss-factor scale must lie in (0, {whatif.MAX_SCALE:g}], not "
+                              f"{args.values!r}")
         cases = whatif.loss_factor_cases(scales, layout)
     else:
         cases = whatif.group_cases(layout)
@@ -1574,16 +1586,51 @@ _COMMANDS.update({"optimize": _optimize, "sweep": _sweep})
 
 
 def main(argv=None):
-    """Entry point of the ``cemsim`` console script; returns the exit status."""
+    """Entry point of the ``cemsim`` console script; returns the exit status.
+
+    Bad input: one line ``cemsim: error: ...`` on stderr and status 2. SIGINT / SIGTERM: one line and status 130 /
+    143, files being written left as they were (:mod:`cemsim.io.atomic`). Warnings (numpy's overflow warnings ...)
+    raised during a command are held back: printed after a successful run, dropped before an error line.
+    """
+    import warnings
+
+    from cemsim.io.signals import raise_on_signals
+
     parser = _build_parser()
     args = parser.parse_args(argv)
-    try:
-        return _COMMANDS[args.command](args)
-    except CemsimError as exc:
-        print(f"cemsim: error: {exc}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # pragma: no cover - e.g. piped into head
-        return 0
+    with raise_on_signals(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        try:
+            status = _COMMANDS[args.command](args)
+        except CemsimError as exc:
+            _close_progress_bars()
+            print(f"cemsim: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM as cemsim.errors.Interrupted
+            _close_progress_bars()
+            name = getattr(exc, "signal_name", "SIGINT")
+            print(f"cemsim: {args.command} stopped by {name}: files it was writing were not replaced",
+                  file=sys.stderr)
+            return getattr(exc, "exit_status", 130)
+        except BrokenPipeError:  # pragma: no cover - e.g. piped into head
+            return 0
+    for text in dict.fromkeys(f"cemsim: warning: {_one_line(w.message)}" for w in caught):
+        print(text, file=sys.stderr)
+    return status
+
+
+def _close_progress_bars():
+    """End the progress bars a failed command left open, so that its message starts a line of its own."""
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", ())):
+        with contextlib.suppress(Exception):
+            bar.close()
+
+
+def _one_line(message):
+    """A message on one line (library messages may span several)."""
+    return " ".join(str(message).split())
 
 
 if __name__ == "__main__":  # pragma: no cover

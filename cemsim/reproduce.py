@@ -896,17 +896,26 @@ def _share_below(db, metric, value):
     return float(100.0 * np.mean(v <= value)) if v.size else float("nan")
 
 
+
+#: The files a reproduction writes into its folder (besides any a section adds): those an earlier run left and this
+#: one did not write (a picture that failed) are removed when the new set is moved in.
+REPRODUCTION_FILES = ("report.md", "results.json", "index.html", "model.png", "sigma.png", "dwell.png",
+                      "sensitivity.png", "modes.html", "optimized_layout.toml", "monte_carlo.sqlite", "monte_carlo.png")
+
+
 def reproduce(out="reproduction", progress=True, model=None, monte_carlo=200):
     """Run the reproduction and write ``report.md``, ``results.json``, ``index.html`` and pictures into ``out``.
+
+    Everything is written into a temporary folder inside ``out`` and moved into place together at the end, the
+    report last (:func:`cemsim.io.atomic.staged_folder`): a run that fails or is interrupted leaves the folder as
+    the previous run left it, never an old report beside new pictures.
 
     Returns
     -------
     dict
         The results written to ``results.json``.
     """
-    from cemsim.modal import solve_modes
-    from cemsim.reference import match_modes, reference_modes
-    from cemsim.structure import build_structure, load_model
+    from cemsim.io.atomic import staged_folder
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -917,6 +926,20 @@ def reproduce(out="reproduction", progress=True, model=None, monte_carlo=200):
         raise CemsimError(f"reproduce: cannot make the output folder {out} ({exc.strerror or exc})") from None
     if not os.access(out, os.W_OK):
         raise CemsimError(f"reproduce: the output folder {out} is not writable")
+    with staged_folder(out, last=("results.json", "index.html", "report.md"), replaces=REPRODUCTION_FILES) as stage:
+        results, summary = _reproduce(stage, progress, model, out, monte_carlo)
+    if summary:
+        print(summary)
+    return results
+
+
+def _reproduce(out, progress, model, final, monte_carlo):
+    """The study of :func:`reproduce`, written into ``out`` (its staging folder; ``final`` is where the files go).
+    Returns the results and the closing progress line (or None)."""
+    from cemsim.modal import solve_modes
+    from cemsim.reference import match_modes, reference_modes
+    from cemsim.structure import build_structure, load_model
+
     start = time.perf_counter()
     steps = _Steps(16, progress)
     definition = load_model(model)
@@ -1028,8 +1051,10 @@ def reproduce(out="reproduction", progress=True, model=None, monte_carlo=200):
     from cemsim.viz.report_page import report_page_html
 
     (out / "index.html").write_text(report_page_html(lines, out, viewer=viewer_page), encoding="utf-8")
+    summary = None
     if progress:
         passed = sum(1 for m in matches if m.within_tolerance)
-        print(f"cemsim reproduce: {len(modes)} modes below 30 Hz; {passed}/{len(matches)} Table 2.1 modes "
-              f"within tolerance; report written to {out / 'report.md'} and {out / 'index.html'} ({elapsed:.1f} s)")
-    return results
+        summary = (f"cemsim reproduce: {len(modes)} modes below 30 Hz; {passed}/{len(matches)} Table 2.1 modes "
+                   f"within tolerance; report written to {final / 'report.md'} and {final / 'index.html'} "
+                   f"({elapsed:.1f} s)")
+    return results, summary

@@ -53,9 +53,9 @@ def mse_study(model=None, layout="phase2_60", properties="measured", temperature
     from cemsim.reference import match_modes, reference_modes
     from cemsim.structure import build_structure, load_model
 
-    definition = structure.definition if structure is not None else load_model(model)
+    damper_layout = load_layout(layout)  # a bad layout file fails before the (slow) structure
     bands = load_bands()
-    damper_layout = load_layout(layout)
+    definition = structure.definition if structure is not None else load_model(model)
     props = _properties(properties, bands, temperature_F)
     with Steps("mse", ["structure", "banded MSE", "undamped modes"] + (["exact check"] if exact else []),
                enabled=progress) as steps:
