@@ -1016,8 +1016,6 @@ def plot_summary(path, out, metrics=None, max_panels=48):
     """Histograms of a sweep database's result columns, each with the report's value marked (a red line) and the
     median (dashed); ``metrics``: the columns to draw (default: those the report has a value for, then the rest),
     at most ``max_panels``. Written atomically to ``out`` (PNG, SVG or PDF)."""
-    import os
-    import tempfile
 
     from cemsim.viz.plots import _pyplot
 
@@ -1057,14 +1055,12 @@ def plot_summary(path, out, metrics=None, max_panels=48):
     fig.suptitle(f"sweep {summary['name']}: {summary['done']} cases (red: the report's value, dashed: the median)",
                  fontsize=10)
     fig.tight_layout()
+    from cemsim.io.atomic import atomic_path
+
     out = Path(out)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=out.suffix)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, out)
+        with atomic_path(out) as tmp:  # an interrupted run leaves an earlier picture intact
+            fig.savefig(tmp, dpi=100)
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return out

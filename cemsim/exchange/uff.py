@@ -21,7 +21,6 @@ Datasets written (read back by ``pyuff.UFF(path).read_sets()``):
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -244,14 +243,12 @@ def write_uff(path, datasets):
     """Write datasets (pyuff dicts) to a universal file; returns the path."""
     import pyuff
 
+    from cemsim.io.atomic import atomic_path
+
     path = Path(path)
-    if path.exists():  # pyuff appends to an existing file in "add" mode and refuses nothing: start afresh
-        try:
-            os.remove(path)
-        except OSError as exc:
-            raise CemsimError(f"cannot write {path}: {exc}") from None
-    try:
-        pyuff.UFF(str(path)).write_sets(list(datasets), mode="overwrite")
+    try:  # a fresh temporary file (pyuff appends to an existing one) renamed over the path when complete
+        with atomic_path(path) as tmp:
+            pyuff.UFF(str(tmp)).write_sets(list(datasets), mode="overwrite")
     except OSError as exc:
         raise CemsimError(f"cannot write {path}: {exc}") from None
     return path

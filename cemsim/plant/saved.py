@@ -76,8 +76,10 @@ def save_plant(plant, path, units="report"):
         given = path.suffix or "a path without a suffix"
         raise CemsimError(f"{path}: the plant is written as {' or '.join(PLANT_FORMATS)}, not {given}")
     data = plant_arrays(plant, units)
+    from cemsim.io.atomic import atomic_open
+
     try:
-        with open(path, "wb") as fh:  # np.savez / savemat would append a suffix to a path without it
+        with atomic_open(path, "wb") as fh:  # np.savez / savemat would append a suffix to a path without it
             if path.suffix == ".npz":
                 np.savez(fh, **data)
             else:

@@ -66,6 +66,7 @@ from pathlib import Path
 import numpy as np
 
 from cemsim.errors import CemsimError, ModelFileError
+from cemsim.io.atomic import write_text
 from cemsim.units import STANDARD_GRAVITY, UnitSystem, factor
 
 __all__ = ["BDF_SUFFIXES", "PENALTY_FACTOR", "SUPPORTED_CARDS", "read_bdf", "write_bdf"]
@@ -276,7 +277,7 @@ def write_bdf(model, path, *, rigid="springs"):
         raise CemsimError(f"{path}: a NASTRAN deck is written as {', '.join(BDF_SUFFIXES)}, not "
                           f"{path.suffix or 'a path without a suffix'}")
     try:
-        path.write_text("".join(out), encoding="ascii")
+        write_text(path, "".join(out), encoding="ascii")  # atomic: an earlier deck survives a failed write
     except OSError as exc:
         raise CemsimError(f"cannot write {path}: {exc}") from None
     return {"path": str(path), "cards": dict(sorted(count.items())), "rigid": rigid}
