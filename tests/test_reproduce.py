@@ -165,7 +165,8 @@ def _page_against_the_markdown(folder):
     parsed.feed(text)
     assert [len(t) for t in parsed.tables] == markdown_table_rows(lines)
     pictures = re.findall(r"^!\[[^\]]*\]\(([^)]+)\)$", report, re.M)
-    assert set(pictures) == {"dwell.png", "sensitivity.png", "model.png", "sigma.png"}
+    assert {"dwell.png", "sensitivity.png", "model.png", "sigma.png", "monte_carlo.png"} <= set(pictures)
+    assert len(pictures) == len(set(pictures))
     assert [base64.b64decode(src.split(",", 1)[1]) for src in parsed.images] == [
         (folder / p).read_bytes() for p in pictures]
     headings = [line[3:] for line in lines if line.startswith("## ")]
@@ -192,6 +193,8 @@ def test_the_page_of_the_whole_report_renders_in_chromium(reproduction, tmp_path
     assert probe["errors"] == [] and console == [], (probe["errors"], console)
     assert [t["rows"] for t in probe["tables"]] == markdown_table_rows(lines)
     assert all(t["height"] > 0 and t["width"] > 0 for t in probe["tables"])
-    assert len(probe["images"]) == 4 and all(i["natural_width"] > 500 and i["width"] > 300 for i in probe["images"])
+    pictures = [line for line in lines if line.startswith("![")]
+    assert len(probe["images"]) == len(pictures) >= 5
+    assert all(i["natural_width"] > 500 and i["width"] > 300 for i in probe["images"])
     assert probe["toc"] == ["#" + s for s in probe["sections"]]
     assert probe["viewer"]["loaded"] and probe["viewer"]["canvases"] >= 1, probe["viewer"]
