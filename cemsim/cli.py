@@ -305,6 +305,9 @@ def _build_parser():
                    help="rate of the deformed-truss channel /cem/truss (Hz; default 30, 0 leaves it out)")
     p.add_argument("--magnification", type=_positive_float, default=None, metavar="X",
                    help="factor on the truss displacements drawn (default: peak 5 %% of the model length)")
+    p.add_argument("--encoding", choices=["protobuf", "json"], default="protobuf",
+                   help="message encoding: protobuf (default; Foxglove's official foxglove.SceneUpdate schema and a "
+                        "protobuf message per numeric channel) or json (JSON schemas)")
 
     p = sub.add_parser("export", help="write a model for other tools: NASTRAN bulk data (.bdf) or a universal file "
                                       "(.uff: nodes, trace lines, mode shapes)")
@@ -1306,7 +1309,7 @@ def _record(args):
         mode_shapes = damped_modal_data(structure, controller.layout)[2][:, np.asarray(plant.mode_numbers) - 1]
     r = random_test(plant, controller, intensity, duration_s=args.duration, seed=args.seed, keep_history=True)
     written = write_mcap(args.out, r, structure, modes, mode_shapes=mode_shapes, scene_rate_hz=args.scene_rate,
-                         magnification=args.magnification,
+                         magnification=args.magnification, encoding=args.encoding,
                          metadata={"model": structure.name, "plant": plant.source})
     print(f"Random test of {controller.name}: {r.duration_s:g} s at {controller.sample_rate_hz:g} Hz "
           f"(after {r.settle_s:g} s), seed {r.seed}; "
@@ -1314,8 +1317,16 @@ def _record(args):
     for topic, info in written["topics"].items():
         extra = f", x{info['magnification']:.4g} magnified" if "magnification" in info else ""
         print(f"  {topic:<24} {info['messages']:>7} messages  {info['units']}{extra}")
-    print(f"wrote {written['path']} ({written['bytes'] / 1e6:.1f} MB, zstd)")
+    print(f"wrote {written['path']} ({written['bytes'] / 1e6:.1f} MB, zstd, {written['encoding']}; log times from "
+          f"the start {_utc(written['start_time_ns'])})")
     return 0
+
+
+def _utc(ns):
+    """A wall-clock time (ns since the Unix epoch) as ISO 8601 UTC to the millisecond."""
+    import time
+
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(ns // 1_000_000_000)) + f".{ns // 1_000_000 % 1000:03d}Z"
 
 
 def _stations(args):

@@ -1,9 +1,10 @@
 """The package as a user gets it: a wheel built from this tree and installed in a clean virtual environment.
 
-Issue 21: the six packages cemsim is built on are core dependencies (``pip install .`` then ``cemsim reproduce``
-writes everything), and the data folders ``models/`` and ``dampers/`` ship inside the wheel. The wheel is built
-without network (``--no-build-isolation``: hatchling comes with the test extra) and installed with ``--no-deps``
-into a venv that sees no other site-packages, so what is checked is the wheel's own metadata and files.
+Issue 21: the six packages cemsim is built on (and, issue 18, Foxglove's schema packages for the recordings) are
+core dependencies (``pip install .`` then ``cemsim reproduce`` writes everything), and the data folders
+``models/`` and ``dampers/`` ship inside the wheel. The wheel is built without network (``--no-build-isolation``:
+hatchling comes with the test extra) and installed with ``--no-deps`` into a venv that sees no other site-packages,
+so what is checked is the wheel's own metadata and files.
 """
 
 import json
@@ -15,7 +16,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CORE = ("numpy", "scipy", "exudyn", "trimesh", "meshcat", "mcap")
+CORE = ("numpy", "scipy", "exudyn", "trimesh", "meshcat", "mcap",
+        # Foxglove's official schemas for the MCAP recordings (issue 18)
+        "foxglove-schemas-protobuf", "mcap-protobuf-support", "protobuf")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +40,7 @@ def installed(tmp_path_factory):
     return wheel, json.loads(out.stdout)
 
 
-def test_the_installed_distribution_depends_on_the_six_core_packages(installed):
+def test_the_installed_distribution_depends_on_the_core_packages(installed):
     from packaging.requirements import Requirement
 
     _wheel, info = installed

@@ -208,14 +208,23 @@ def _history(structure, modes, n=120, seed=3):
             "mode_numbers": numbers}
 
 
-def test_mcap_round_trip_equals_the_written_arrays(cem_structure, cem_modes, tmp_path):
+@pytest.mark.parametrize("encoding", recording.ENCODINGS)
+def test_mcap_round_trip_equals_the_written_arrays(cem_structure, cem_modes, tmp_path, encoding):
+    import time
+
     h = _history(cem_structure, cem_modes)
+    before = time.time_ns()
     out = recording.write_mcap(tmp_path / "run.mcap", h, cem_structure, cem_modes, scene_rate_hz=50.0,
-                               magnification=100.0)
+                               magnification=100.0, encoding=encoding)
     back = recording.read_mcap(out["path"])
     ch = back.channels
+    assert set(back.encodings.values()) == {encoding} and out["encoding"] == encoding
+    # log times: the recording's wall-clock start (written in its metadata) + simulation time
+    start = back.start_time_ns
+    assert start == out["start_time_ns"] and before <= start <= time.time_ns()
+    assert back.metadata["cemsim"]["start_time_ns"] == str(start)
     assert np.array_equal(ch["/cem/los"]["time_s"], h["t"])
-    assert np.array_equal(ch["/cem/los"]["log_time_ns"], np.round(h["t"] * 1e9).astype(np.int64))
+    assert np.array_equal(ch["/cem/los"]["log_time_ns"] - start, np.round(h["t"] * 1e9).astype(np.int64))
     for k, name in enumerate(h["los_names"]):
         assert np.array_equal(ch["/cem/los"][name], h["los"][:, k])
     for j in range(8):
@@ -228,16 +237,164 @@ def test_mcap_round_trip_equals_the_written_arrays(cem_structure, cem_modes, tmp
     # the truss: 50 Hz picks of the 350 Hz record (every 7th sample), node = xyz + 100 * phi @ xi
     sc = back.scene
     picks = np.arange(0, 120, 7)
-    assert np.array_equal(sc["log_time_ns"], np.round(h["t"][picks] * 1e9).astype(np.int64))
+    assert np.array_equal(sc["log_time_ns"] - start, np.round(h["t"][picks] * 1e9).astype(np.int64))
     assert set(sc["line_types"].values()) == {recording.LINE_LIST}
     phi = cem_modes.phi[:3 * cem_structure.layout.n_nodes, 6:11].reshape(-1, 3, 5)
+    atol = 1e-6 if encoding == "json" else 1e-12  # JSON writes positions to 1e-6 m, protobuf as doubles
     for comp, nodes, local, _ in recording._scene_parts(cem_structure):
         expected = cem_structure.xyz[nodes][None] + 100.0 * np.einsum("nam,km->kna", phi[nodes], h["xi"][picks])
-        assert np.allclose(sc["points"][comp], expected, rtol=0, atol=1e-6)  # written to 1e-6 m
+        assert np.allclose(sc["points"][comp], expected, rtol=0, atol=atol)
         assert np.array_equal(sc["indices"][comp], local)
     # the members drawn: every non-cable member once
     n_segments = sum(len(ix) for ix in sc["indices"].values())
     assert n_segments == sum(m.kind != "cable" for m in cem_structure.definition.members)
+
+
+def _file_order(path):
+    """(topic, log time) of every message in the order of the file's bytes, and the chunk indexes."""
+    from mcap.reader import make_reader
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    channels, order = {}, []
+    with open(path, "rb") as f:
+        for rec in StreamReader(f, validate_crcs=True).records:
+            if isinstance(rec, Channel):
+                channels[rec.id] = rec.topic
+            elif isinstance(rec, Message):
+                order.append((channels[rec.channel_id], rec.log_time))
+        f.seek(0)
+        chunks = make_reader(f).get_summary().chunk_indexes
+    return order, chunks
+
+
+@pytest.mark.parametrize("encoding", recording.ENCODINGS)
+def test_log_times_never_decrease_across_the_file(cem_structure, cem_modes, tmp_path, encoding):
+    h = _history(cem_structure, cem_modes, n=700)
+    path = tmp_path / "run.mcap"
+    out = recording.write_mcap(path, h, cem_structure, cem_modes, encoding=encoding, chunk_size=64 * 1024,
+                               start_time_ns=1_700_000_000_123_456_789)
+    order, chunks = _file_order(path)
+    times = np.array([t for _, t in order])
+    assert len(order) == 4 * 700 + out["topics"]["/cem/truss"]["messages"]
+    assert np.all(np.diff(times) >= 0)  # file order is log-time order
+    assert times[0] == 1_700_000_000_123_456_789
+    # the channels interleave sample by sample: at every log time all four numeric channels, then the truss
+    topics = [topic for topic, _ in order]
+    assert topics[:5] == ["/cem/los", "/cem/thruster_commands", "/cem/disturbance", "/cem/accelerometers",
+                          "/cem/truss"]
+    assert topics[5:9] == topics[:4] and topics[9] == "/cem/los"
+    # several chunks, in order and not overlapping in time (what a streaming player reads one after another)
+    assert len(chunks) > 3
+    for a, b in zip(chunks, chunks[1:]):
+        assert a.message_end_time <= b.message_start_time and a.chunk_start_offset < b.chunk_start_offset
+
+
+def test_the_truss_is_foxgloves_official_scene_update(cem_structure, cem_modes, tmp_path):
+    """Every /cem/truss message decodes with Foxglove's own protobuf class, uses all of it and nothing else, and has
+    what Foxglove's 3D panel needs: LINE_LIST lines set explicitly, the frame id, timestamps = log times."""
+    from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from google.protobuf import unknown_fields
+    from mcap.reader import make_reader
+    from mcap_protobuf.schema import build_file_descriptor_set
+
+    h = _history(cem_structure, cem_modes, n=350)  # 1 s: 35 truss frames at 35 Hz
+    path = tmp_path / "run.mcap"
+    recording.write_mcap(path, h, cem_structure, cem_modes, scene_rate_hz=35.0, magnification=50.0)
+    official = build_file_descriptor_set(SceneUpdate).SerializeToString()
+    parts = recording._scene_parts(cem_structure)
+    n_messages = 0
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(topics=["/cem/truss"]):
+            n_messages += 1
+            assert (schema.name, schema.encoding, channel.message_encoding) == ("foxglove.SceneUpdate", "protobuf",
+                                                                                 "protobuf")
+            assert schema.data == official  # the official descriptors, byte for byte
+            update = SceneUpdate.FromString(message.data)
+            assert len(unknown_fields.UnknownFieldSet(update)) == 0
+            assert update.SerializeToString() == message.data  # nothing outside the schema
+            assert len(update.deletions) == 0 and len(update.entities) == 1
+            entity = update.entities[0]
+            assert entity.frame_id == "cem" and entity.id == "truss"
+            assert entity.HasField("timestamp") and entity.timestamp.ToNanoseconds() == message.log_time
+            assert entity.HasField("lifetime") and entity.lifetime.ToNanoseconds() == 0  # until replaced
+            meta = {kv.key: kv.value for kv in entity.metadata}
+            assert meta == {"magnification": "50", "components": ",".join(c for c, *_ in parts)}
+            assert len(entity.lines) == len(parts)
+            for line, (_, nodes, local, rgba) in zip(entity.lines, parts):
+                assert line.type == LinePrimitive.LINE_LIST == 2  # not the default LINE_STRIP (0)
+                assert line.HasField("pose") and line.pose.orientation.w == 1.0
+                assert (line.pose.position.x, line.pose.position.y, line.pose.position.z) == (0.0, 0.0, 0.0)
+                assert line.HasField("color") and (line.color.r, line.color.g, line.color.b,
+                                                   line.color.a) == pytest.approx(rgba, abs=1e-12)
+                assert line.thickness > 0 and line.scale_invariant
+                assert len(line.points) == len(nodes) and len(line.colors) == 0
+                assert np.array_equal(np.reshape(line.indices, (-1, 2)), local)
+                assert max(line.indices) < len(line.points)
+    assert n_messages == 35
+
+
+@pytest.mark.parametrize("encoding", recording.ENCODINGS)
+def test_the_plain_mcap_reader_gets_the_values_back(cem_structure, cem_modes, tmp_path, encoding):
+    """mcap's own reader with mcap-protobuf-support's decoder (or a three-line JSON decoder) decodes every numeric
+    message to the values written, under the signal names, with the units in the schema and the channel."""
+    from google.protobuf.descriptor_pb2 import FieldDescriptorProto, FileDescriptorSet
+    from mcap.decoder import DecoderFactory as JsonFactory
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    class JsonDecoder(JsonFactory):
+        def decoder_for(self, message_encoding, schema):
+            return json.loads if message_encoding == "json" else None
+
+    import json
+
+    h = _history(cem_structure, cem_modes, n=50)
+    path = tmp_path / "run.mcap"
+    recording.write_mcap(path, h, encoding=encoding)
+    got, got_units = {}, {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoder()])
+        for schema, channel, _, decoded in reader.iter_decoded_messages():
+            values = decoded if encoding == "json" else {fd.name: getattr(decoded, fd.name)
+                                                         for fd in decoded.DESCRIPTOR.fields}
+            got.setdefault(channel.topic, []).append(values)
+            units = got_units[channel.topic] = channel.metadata["units"]
+            if encoding == "protobuf" and len(got[channel.topic]) == 1:
+                (file,) = FileDescriptorSet.FromString(schema.data).file
+                (msg,) = file.message_type
+                assert f"{file.package}.{msg.name}" == schema.name == recording.TOPICS[channel.topic][0]
+                assert all(fd.type == FieldDescriptorProto.TYPE_DOUBLE for fd in msg.field)
+                comments = {tuple(loc.path): loc.trailing_comments.strip() for loc in file.source_code_info.location}
+                assert [comments[(4, 0, 2, i)] for i in range(len(msg.field))] == (
+                    ["s, simulation time"] + [units] * (len(msg.field) - 1))
+    expected = {"/cem/los": ("arc-sec", h["los_names"], h["los"]), "/cem/accelerometers": ("in/s^2", h["meas_names"],
+                                                                                            h["meas"]),
+                "/cem/thruster_commands": ("V", [f"thruster_{j}" for j in range(1, 9)], h["u"]),
+                "/cem/disturbance": ("V", [f"thruster_{j}" for j in range(1, 9)], h["d"])}
+    assert set(got) == set(expected)
+    for topic, (units, names, values) in expected.items():
+        rows = got[topic]
+        assert got_units[topic] == units
+        assert [r["time_s"] for r in rows] == h["t"].tolist()
+        for k, name in enumerate(names):
+            assert [r[name] for r in rows] == values[:, k].tolist()
+
+
+def test_names_that_make_no_protobuf_message_are_refused_before_writing(tmp_path):
+    from cemsim.errors import CemsimError
+
+    h = {"t": np.arange(5) / 350.0, "los": np.ones((5, 2)), "los_names": ["oss1 x", "oss1_y"], "u": np.ones((5, 1)),
+         "d": np.ones((5, 1))}
+    path = tmp_path / "run.mcap"
+    with pytest.raises(CemsimError, match=r"/cem/los: signal names \['oss1 x'\] are not protobuf field names"):
+        recording.write_mcap(path, h)
+    assert not path.exists()
+    recording.write_mcap(path, h, encoding="json")  # JSON takes any name
+    assert recording.read_mcap(path).channels["/cem/los"]["oss1 x"].tolist() == [1.0] * 5
+    with pytest.raises(CemsimError, match="encoding must be one of protobuf, json"):
+        recording.write_mcap(path, h, encoding="xml")
 
 
 def test_an_absurd_magnification_is_refused_before_anything_is_written(cem_structure, cem_modes, tmp_path):
@@ -362,6 +519,8 @@ def test_cli_argument_errors_exit_2(tmp_path, capsys):
     assert code == 2 and "--duration" in err
     code, _, err = _run(["record", "h2-a1.4"], capsys)
     assert code == 2 and "--out" in err
+    code, _, err = _run(["record", "h2-a1.4", "--out", str(tmp_path / "r.mcap"), "--encoding", "xml"], capsys)
+    assert code == 2 and "--encoding" in err and "protobuf" in err
 
 
 def test_cli_view_writes_the_page_and_the_mesh(tmp_path, capsys):
@@ -389,3 +548,21 @@ def test_record_refuses_a_scene_rate_above_the_loop_rate_before_the_run(a14_cont
     save_controller(a14_controller, path)
     code, _, err = _run(["record", str(path), "--out", str(tmp_path / "run.mcap"), "--scene-rate", "1000"], capsys)
     assert code == 2 and "above the loop's 350 Hz" in err and not (tmp_path / "run.mcap").exists()
+
+
+def test_cli_record_writes_protobuf_by_default(a14_controller, tmp_path, capsys):
+    """(--encoding json takes the path of write_mcap(..., encoding="json"), which the tests above read back.)"""
+    from cemsim.control.saved import save_controller
+
+    path = tmp_path / "a14.npz"
+    save_controller(a14_controller, path)
+    out = tmp_path / "run.mcap"
+    code, text, err = _run(["record", str(path), "--out", str(out), "--duration", "1", "--scene-rate", "10"], capsys)
+    assert code == 0, err
+    back = recording.read_mcap(out)
+    assert set(back.encodings.values()) == {"protobuf"} and "zstd, protobuf;" in text
+    assert back.metadata["cemsim"]["encoding"] == "protobuf"
+    los = back.channels["/cem/los"]
+    assert len(los["time_s"]) == 350 and re.search(r"/cem/los\s+350 messages\s+arc-sec", text)
+    assert np.array_equal(los["log_time_ns"] - back.start_time_ns, np.round(los["time_s"] * 1e9).astype(np.int64))
+    assert len(back.scene["log_time_ns"]) == 10

@@ -1,26 +1,41 @@
 """MCAP recordings of time-domain runs, for replay in Foxglove (or any MCAP reader).
 
-A leaf module: nothing in the pipeline imports it; ``mcap`` (a dependency of cemsim) is imported where it is used.
+A leaf module: nothing in the pipeline imports it; ``mcap``, ``mcap-protobuf-support`` and
+``foxglove-schemas-protobuf`` (dependencies of cemsim) are imported where they are used.
 
-Channels (JSON messages, jsonschema schemas; log time = simulation time from 0, ns):
+Channels (log time = the recording's wall-clock start + simulation time, ns; every message also carries the
+simulation time):
 
-======================  ==========  =========================================================================
-topic                   units       content
-======================  ==========  =========================================================================
-``/cem/los``            arc-sec     OSS line of sight ``oss1_x`` ... ``oss4_y`` at every sample (350 Hz)
-``/cem/accelerometers`` in/s^2      ``accel_1..8`` (the controller's measurements of the digital loop, or the
-                                    outputs of a :class:`cemsim.fullsim.SimulationResult`)
-``/cem/measurements``   in/s        other controller measurements (pseudo-velocities), when the loop has them
-``/cem/thruster_commands`` V        the controller's commands ``thruster_1..8`` (digital loop)
-``/cem/disturbance``    V           the random disturbance commands added at the thrusters (digital loop)
-``/cem/thruster_forces`` N          applied thruster forces (:class:`~cemsim.fullsim.SimulationResult`)
-``/cem/truss``          m           ``foxglove.SceneUpdate``: the deformed truss as LINE_LIST lines (type 2) at
-                                    ``scene_rate_hz`` (default 30 Hz), displacements magnified (the factor
-                                    is in the entity metadata and the file's ``cemsim`` metadata record)
-======================  ==========  =========================================================================
+==========================  ==========  =====================================================================
+topic                       units       content
+==========================  ==========  =====================================================================
+``/cem/los``                arc-sec     OSS line of sight ``oss1_x`` ... ``oss4_y`` at every sample (350 Hz)
+``/cem/accelerometers``     in/s^2      ``accel_1..8`` (the controller's measurements of the digital loop, or the
+                                        outputs of a :class:`cemsim.fullsim.SimulationResult`)
+``/cem/measurements``       in/s        other controller measurements (pseudo-velocities), when the loop has them
+``/cem/thruster_commands``  V           the controller's commands ``thruster_1..8`` (digital loop)
+``/cem/disturbance``        V           the random disturbance commands added at the thrusters (digital loop)
+``/cem/thruster_forces``    N           applied thruster forces (:class:`~cemsim.fullsim.SimulationResult`)
+``/cem/truss``              m           ``foxglove.SceneUpdate``: the deformed truss as LINE_LIST lines (type 2,
+                                        one per component) at ``scene_rate_hz`` (default 30 Hz), displacements
+                                        magnified (the factor is in the entity metadata and the file's ``cemsim``
+                                        metadata record)
+==========================  ==========  =====================================================================
 
-Every numeric channel's message is ``{"time_s": t, name: value, ...}``; its schema lists the names with their
-units, and the channel metadata carries ``units``. The truss channel needs the modal displacements of the run
+Two encodings (:data:`ENCODINGS`):
+
+- ``"protobuf"`` (default): the truss is Foxglove's official ``foxglove.SceneUpdate`` (the
+  ``foxglove-schemas-protobuf`` classes, their FileDescriptorSet as the schema); each numeric channel is a
+  protobuf message ``cemsim.LineOfSight``, ``cemsim.Accelerometers`` ... with a ``double`` field ``time_s``
+  (simulation time, s) and one ``double`` field per signal, its units in the descriptor's comments
+  (``source_code_info``, as ``protoc --include_source_info`` keeps them);
+- ``"json"``: the same content as JSON messages with JSON schemas; the truss schema is derived field for field from
+  the official protobuf descriptor (Foxglove's JSON mapping: times as ``{sec, nsec}``, enums as integers).
+
+Every channel's metadata carries ``units``; the ``cemsim`` metadata record (written before the messages, so a cut
+file keeps it) holds the recording's start (``start_time_ns``, ``start_time_utc``), the encoding, the units and the
+run's parameters. Messages are written in log-time order (the channels interleaved sample by sample), as Foxglove's
+streaming playback needs. The truss channel needs the modal displacements of the run
 (``random_test(..., keep_history=True)`` keeps them) and the mode shapes they belong to.
 
 Sinks: :class:`McapSink` writes a file (zstd chunks), :class:`MemorySink` keeps the messages in lists (tests,
@@ -31,14 +46,16 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["McapSink", "MemorySink", "NullSink", "RawRecording", "RecordingContents", "TOPICS", "check_mcap_path",
-           "read_mcap", "read_records",
-           "record", "scene_schema", "write_mcap"]
+__all__ = ["ENCODINGS", "ChannelSpec", "McapSink", "MemorySink", "NullSink", "RawRecording", "RecordingContents",
+           "TOPICS", "check_mcap_path", "numeric_schema", "read_mcap", "read_records", "record", "scene_schema",
+           "write_mcap"]
 
 IN = 0.0254
 ARCSEC = math.pi / 180.0 / 3600.0
@@ -54,7 +71,13 @@ TOPICS = {
 }
 SCENE_TOPIC = "/cem/truss"
 SCENE_SCHEMA = "foxglove.SceneUpdate"
-LINE_LIST = 2  # foxglove.LineType; Foxglove's default (0) is LINE_STRIP
+SCENE_UNITS = "m"
+SCENE_DESCRIPTION = "the deformed CEM truss (magnified), one LINE_LIST line per component"
+LINE_LIST = 2  # foxglove.LinePrimitive.Type; Foxglove's default (0) is LINE_STRIP
+FRAME_ID = "cem"
+#: Message encodings of :class:`McapSink` (the first is the default)
+ENCODINGS = ("protobuf", "json")
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 def _mcap():
@@ -70,6 +93,21 @@ def _mcap():
     return mcap
 
 
+def _foxglove():
+    """The official Foxglove protobuf classes used here (``foxglove-schemas-protobuf``)."""
+    try:
+        from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+        from foxglove_schemas_protobuf.Point3_pb2 import Point3
+        from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    except ImportError as exc:
+        from cemsim.errors import CemsimError
+
+        raise CemsimError(f"protobuf recordings need foxglove-schemas-protobuf and mcap-protobuf-support, "
+                          f"dependencies of cemsim ({exc}): reinstall cemsim with its dependencies (python -m pip "
+                          "install .), or record with --encoding json") from exc
+    return SceneUpdate, LinePrimitive, Point3
+
+
 def check_mcap_path(path):
     """Raise :class:`~cemsim.errors.CemsimError` unless ``path`` ends in .mcap and its folder is writable."""
     from cemsim.errors import CemsimError, check_writable
@@ -79,6 +117,26 @@ def check_mcap_path(path):
         raise CemsimError(f"{path}: a recording must end in .mcap")
     check_writable(p)
     return p
+
+
+def check_encoding(encoding):
+    """Raise :class:`~cemsim.errors.CemsimError` unless ``encoding`` is one of :data:`ENCODINGS`."""
+    from cemsim.errors import CemsimError
+
+    if encoding not in ENCODINGS:
+        raise CemsimError(f"encoding must be one of {', '.join(ENCODINGS)}, not {encoding!r}")
+    return encoding
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """One channel of a recording: ``names`` are the signals of a numeric channel (None for the truss scene)."""
+
+    topic: str
+    schema_name: str
+    units: str
+    description: str
+    names: tuple | None = None
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -94,50 +152,217 @@ def numeric_schema(title, names, units, description):
             "required": ["time_s", *names], "additionalProperties": False}
 
 
-def _vector3():
-    return {"type": "object", "properties": {a: {"type": "number"} for a in "xyz"}, "required": list("xyz")}
+def _json_schema_of(descriptor):
+    """JSON schema of a protobuf message type in Foxglove's JSON mapping: times ``{sec, nsec}``, enums as integers,
+    bytes as base64 strings; every field required (cemsim writes them all), no others allowed."""
+    from google.protobuf.descriptor import FieldDescriptor as F
 
-
-def _time(title):
-    return {"type": "object", "title": title, "properties": {"sec": {"type": "integer", "minimum": 0},
-                                                             "nsec": {"type": "integer", "minimum": 0,
-                                                                      "maximum": 999_999_999}},
-            "required": ["sec", "nsec"]}
+    if descriptor.full_name in ("google.protobuf.Timestamp", "google.protobuf.Duration"):
+        stamp = descriptor.full_name.endswith("Timestamp")
+        return {"type": "object", "title": "time" if stamp else "duration",
+                "properties": {"sec": {"type": "integer", **({"minimum": 0} if stamp else {})},
+                               "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999}},
+                "required": ["sec", "nsec"], "additionalProperties": False}
+    scalar = {F.TYPE_DOUBLE: {"type": "number"}, F.TYPE_FLOAT: {"type": "number"}, F.TYPE_BOOL: {"type": "boolean"},
+              F.TYPE_STRING: {"type": "string"}, F.TYPE_BYTES: {"type": "string", "contentEncoding": "base64"}}
+    unsigned = (F.TYPE_UINT32, F.TYPE_UINT64, F.TYPE_FIXED32, F.TYPE_FIXED64)
+    props = {}
+    for f in descriptor.fields:
+        if f.type == F.TYPE_MESSAGE:
+            item = _json_schema_of(f.message_type)
+        elif f.type == F.TYPE_ENUM:
+            values = f.enum_type.values
+            item = {"type": "integer", "enum": [v.number for v in values],
+                    "description": f"{f.enum_type.full_name}: " + ", ".join(f"{v.number} {v.name}" for v in values)}
+        elif f.type in scalar:
+            item = dict(scalar[f.type])
+        else:
+            item = {"type": "integer", **({"minimum": 0} if f.type in unsigned else {})}
+        props[f.name] = {"type": "array", "items": item} if f.is_repeated else item
+    return {"type": "object", "title": descriptor.full_name, "properties": props, "required": list(props),
+            "additionalProperties": False}
 
 
 def scene_schema():
-    """JSON schema of the ``foxglove.SceneUpdate`` messages written here: the fields of Foxglove's published
-    schema that cemsim fills (entities with line primitives), written out for cemsim; Foxglove recognizes the
-    message by the schema name."""
-    colour = {"type": "object", "properties": {c: {"type": "number", "minimum": 0, "maximum": 1} for c in "rgba"},
-              "required": list("rgba")}
-    pose = {"type": "object", "properties": {
-        "position": _vector3(),
-        "orientation": {"type": "object", "properties": {a: {"type": "number"} for a in "xyzw"},
-                        "required": list("xyzw")}}, "required": ["position", "orientation"]}
-    line = {"type": "object", "title": "foxglove.LinePrimitive", "properties": {
-        "type": {"enum": [0, 1, 2], "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
-        "pose": pose, "thickness": {"type": "number", "minimum": 0},
-        "scale_invariant": {"type": "boolean"},
-        "points": {"type": "array", "items": _vector3(), "description": "m"},
-        "color": colour, "colors": {"type": "array", "items": colour},
-        "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}}},
-        "required": ["type", "pose", "thickness", "scale_invariant", "points", "color", "colors", "indices"]}
-    entity = {"type": "object", "title": "foxglove.SceneEntity", "properties": {
-        "timestamp": _time("time"), "frame_id": {"type": "string"}, "id": {"type": "string"},
-        "lifetime": _time("duration"), "frame_locked": {"type": "boolean"},
-        "metadata": {"type": "array", "items": {"type": "object", "properties": {"key": {"type": "string"},
-                                                                              "value": {"type": "string"}},
-                                                 "required": ["key", "value"]}},
-        "lines": {"type": "array", "items": line}},
-        "required": ["timestamp", "frame_id", "id", "lifetime", "frame_locked", "lines"]}
-    for empty in ("arrows", "cubes", "spheres", "cylinders", "triangles", "texts", "models"):
-        entity["properties"][empty] = {"type": "array"}
-    return {"$schema": "http://json-schema.org/draft-07/schema#", "title": SCENE_SCHEMA,
-            "description": "An update to the entities displayed in a 3D scene (the deformed CEM truss, m)",
-            "type": "object", "properties": {"deletions": {"type": "array"},
-                                             "entities": {"type": "array", "items": entity}},
-            "required": ["deletions", "entities"]}
+    """JSON schema of the ``foxglove.SceneUpdate`` messages of a JSON recording: derived field for field from
+    Foxglove's official protobuf descriptor (``foxglove-schemas-protobuf``), in Foxglove's JSON mapping."""
+    SceneUpdate, _, _ = _foxglove()
+    schema = _json_schema_of(SceneUpdate.DESCRIPTOR)
+    return {"$schema": "http://json-schema.org/draft-07/schema#", **schema,
+            "description": f"An update to the entities displayed in a 3D scene: {SCENE_DESCRIPTION}, m; derived "
+                           "from Foxglove's protobuf schema foxglove.SceneUpdate"}
+
+
+def _numeric_file_descriptor(spec):
+    """The protobuf file of a numeric channel: ``message <Name> { double time_s = 1; double <signal> = 2; ... }``
+    in package ``cemsim``, with the units in its comments (``source_code_info``)."""
+    from google.protobuf import descriptor_pb2
+
+    package, _, name = spec.schema_name.rpartition(".")
+    fdp = descriptor_pb2.FileDescriptorProto(name=f"{package}/{name}.proto", package=package, syntax="proto3")
+    message = fdp.message_type.add(name=name)
+    info = fdp.source_code_info
+    info.location.add(path=[4, 0], span=[0, 0, 0], leading_comments=f" {spec.description} ({spec.units}); cemsim\n")
+    for i, signal in enumerate(("time_s", *spec.names)):
+        message.field.add(name=signal, number=i + 1, type=descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE,
+                          label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL, json_name=signal)
+        units = "s, simulation time" if i == 0 else spec.units
+        info.location.add(path=[4, 0, 2, i], span=[i + 1, 0, 0], trailing_comments=f" {units}\n")
+    return fdp
+
+
+# ------------------------------------------------------------------------------------------------------------
+# encodings: how a sink turns values into messages and bytes
+# ------------------------------------------------------------------------------------------------------------
+def _stamp(ns):
+    return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
+
+
+def _check_names(spec, protobuf):
+    from cemsim.errors import CemsimError
+
+    names = list(spec.names)
+    dupes = sorted({n for n in names if names.count(n) > 1} | ({"time_s"} & set(names)))
+    if dupes:
+        raise CemsimError(f"{spec.topic}: signal names {dupes} repeat (or are the message's time_s)")
+    if protobuf:
+        bad = [n for n in names if not _IDENTIFIER.match(n)]
+        if bad:
+            raise CemsimError(f"{spec.topic}: signal names {bad} are not protobuf field names (letters, digits, "
+                              "'_', not starting with a digit): record with encoding 'json'")
+
+
+class _JsonEncoding:
+    """JSON messages with JSON schemas."""
+
+    name = "json"
+    schema_encoding = "jsonschema"
+    message_encoding = "json"
+
+    def check(self, spec):
+        if spec.names is not None:
+            _check_names(spec, protobuf=False)
+
+    def schema(self, spec):
+        if spec.names is None:
+            return scene_schema()
+        return numeric_schema(spec.schema_name, spec.names, spec.units, spec.description)
+
+    @staticmethod
+    def schema_data(schema):
+        return json.dumps(schema).encode("utf-8")
+
+    @staticmethod
+    def numeric(spec):
+        names = spec.names
+
+        def message(time_s, row):
+            msg = {"time_s": time_s}
+            msg.update(zip(names, row))
+            return msg
+
+        return message
+
+    @staticmethod
+    def scene(parts, xyz, stamp_ns, magnification):
+        return scene_message(parts, xyz, stamp_ns, magnification)
+
+    @staticmethod
+    def serialize(message):
+        return json.dumps(message, separators=(",", ":")).encode("utf-8")
+
+
+class _ProtobufEncoding:
+    """Protobuf messages: Foxglove's official ``foxglove.SceneUpdate`` and one ``cemsim.*`` type per numeric
+    channel, each schema a FileDescriptorSet (what ``mcap-protobuf-support`` writes and reads)."""
+
+    name = "protobuf"
+    schema_encoding = "protobuf"
+    message_encoding = "protobuf"
+
+    def __init__(self):
+        self._classes = {}
+        self._templates = {}
+
+    def check(self, spec):
+        _foxglove()
+        if spec.names is not None:
+            _check_names(spec, protobuf=True)
+            self._message_class(spec)
+
+    def _message_class(self, spec):
+        from google.protobuf import descriptor_pool
+        from google.protobuf.message_factory import GetMessageClass
+
+        from cemsim.errors import CemsimError
+
+        if spec.topic not in self._classes:
+            fdp = _numeric_file_descriptor(spec)
+            pool = descriptor_pool.DescriptorPool()  # one pool per channel: files may reuse a message name
+            try:
+                pool.Add(fdp)
+                cls = GetMessageClass(pool.FindMessageTypeByName(spec.schema_name))
+            except Exception as exc:  # e.g. two signal names with the same JSON name (a_1 and a1)
+                raise CemsimError(f"{spec.topic}: its signals {list(spec.names)} make no protobuf message "
+                                  f"({exc}): record with encoding 'json'") from None
+            self._classes[spec.topic] = (cls, fdp)
+        return self._classes[spec.topic][0]
+
+    def schema(self, spec):
+        from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+        if spec.names is None:
+            from mcap_protobuf.schema import build_file_descriptor_set
+
+            SceneUpdate, _, _ = _foxglove()
+            return build_file_descriptor_set(SceneUpdate)
+        self._message_class(spec)
+        fds = FileDescriptorSet()
+        fds.file.append(self._classes[spec.topic][1])
+        return fds
+
+    @staticmethod
+    def schema_data(schema):
+        return schema.SerializeToString()
+
+    def numeric(self, spec):
+        cls = self._message_class(spec)
+        names = ("time_s", *spec.names)
+
+        def message(time_s, row):
+            return cls(**dict(zip(names, (time_s, *row))))
+
+        return message
+
+    def scene(self, parts, xyz, stamp_ns, magnification, thickness=2.0):
+        SceneUpdate, LinePrimitive, Point3 = _foxglove()
+        msg = SceneUpdate()
+        entity = msg.entities.add(frame_id=FRAME_ID, id="truss", frame_locked=False)
+        entity.timestamp.FromNanoseconds(int(stamp_ns))
+        entity.lifetime.FromNanoseconds(0)  # present and zero: until replaced
+        entity.metadata.add(key="magnification", value=f"{magnification:.6g}")
+        entity.metadata.add(key="components", value=",".join(c for c, *_ in parts))
+        for comp, nodes, local, rgba in parts:
+            line = entity.lines.add()
+            template = self._templates.get(comp)
+            if template is None:  # what every frame shares: type, pose, colour, segments
+                template = LinePrimitive(type=LinePrimitive.LINE_LIST, thickness=thickness, scale_invariant=True)
+                template.pose.position.SetInParent()
+                template.pose.orientation.w = 1.0
+                template.color.r, template.color.g, template.color.b, template.color.a = map(float, rgba)
+                template.indices.extend(int(i) for i in local.ravel())
+                self._templates[comp] = template
+            line.CopyFrom(template)
+            line.points.extend([Point3(x=a, y=b, z=c) for a, b, c in xyz[nodes].tolist()])
+        return msg
+
+    @staticmethod
+    def serialize(message):
+        return message.SerializeToString()
+
+
+def _encoder(encoding):
+    return _ProtobufEncoding() if check_encoding(encoding) == "protobuf" else _JsonEncoding()
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -146,8 +371,15 @@ def scene_schema():
 class NullSink:
     """A sink that drops everything (the interface of :class:`McapSink`)."""
 
-    def register(self, topic, schema_name, schema, units):
-        return topic
+    def __init__(self, encoding="json"):
+        self.encoder = _encoder(encoding)
+
+    @property
+    def encoding(self):
+        return self.encoder.name
+
+    def register(self, spec):
+        return spec.topic
 
     def write(self, topic, log_time_ns, message):
         pass
@@ -160,26 +392,31 @@ class NullSink:
 
 
 class MemorySink(NullSink):
-    """Keeps the schemas, the messages (dicts) and the metadata in memory."""
+    """Keeps the schemas, the messages and the metadata in memory: ``schemas`` topic -> (schema name, schema:
+    a JSON schema dict, or a protobuf ``FileDescriptorSet``), ``messages`` topic -> [(log time ns, message)]
+    (dicts for JSON, protobuf objects for protobuf), ``units`` topic -> units, ``meta`` name -> dict."""
 
-    def __init__(self):
+    def __init__(self, encoding="json"):
+        super().__init__(encoding)
         self.schemas, self.units, self.messages, self.meta = {}, {}, {}, {}
+        self.order = []  # (topic, log time ns) in the order written
 
-    def register(self, topic, schema_name, schema, units):
-        self.schemas[topic] = (schema_name, schema)
-        self.units[topic] = units
-        self.messages[topic] = []
-        return topic
+    def register(self, spec):
+        self.schemas[spec.topic] = (spec.schema_name, self.encoder.schema(spec))
+        self.units[spec.topic] = spec.units
+        self.messages[spec.topic] = []
+        return spec.topic
 
     def write(self, topic, log_time_ns, message):
         self.messages[topic].append((int(log_time_ns), message))
+        self.order.append((topic, int(log_time_ns)))
 
     def metadata(self, name, data):
         self.meta[name] = dict(data)
 
 
 class McapSink(NullSink):
-    """Writes an MCAP file: JSON messages, jsonschema schemas, zstd-compressed chunks, with a summary and index.
+    """Writes an MCAP file: protobuf (default) or JSON messages, zstd-compressed chunks, with a summary and index.
 
     The file is written to a temporary file beside ``path`` and renamed onto it by :meth:`close`
     (:mod:`cemsim.io.atomic`); :meth:`abort` removes it: an earlier recording at ``path`` stays intact until the
@@ -190,37 +427,42 @@ class McapSink(NullSink):
     path : str or Path
     chunk_size : int
         Uncompressed chunk size (bytes): a writer killed before :meth:`close` loses the chunk in memory only.
+    encoding : {"protobuf", "json"}
+        Message encoding (:data:`ENCODINGS`).
     """
 
-    def __init__(self, path, chunk_size=1024 * 1024):
-        mcap = _mcap()
+    def __init__(self, path, chunk_size=1024 * 1024, encoding="protobuf"):
+        super().__init__(encoding)
+        _mcap()
         from mcap.writer import CompressionType, Writer
 
+        from cemsim import __version__
         from cemsim.io.atomic import atomic_open
 
-        del mcap
         self.path = Path(path)
         self._output = atomic_open(self.path, "wb")
         self._file = self._output.__enter__()
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="cemsim")
+        self._writer.start(profile="", library=f"cemsim {__version__}")
         self._channels = {}
         self._sequence = {}
 
-    def register(self, topic, schema_name, schema, units):
-        schema_id = self._writer.register_schema(name=schema_name, encoding="jsonschema",
-                                                 data=json.dumps(schema).encode("utf-8"))
-        self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="json",
-                                                              schema_id=schema_id, metadata={"units": units})
-        self._sequence[topic] = 0
-        return topic
+    def register(self, spec):
+        enc = self.encoder
+        schema_id = self._writer.register_schema(name=spec.schema_name, encoding=enc.schema_encoding,
+                                                 data=enc.schema_data(enc.schema(spec)))
+        self._channels[spec.topic] = self._writer.register_channel(topic=spec.topic,
+                                                                   message_encoding=enc.message_encoding,
+                                                                   schema_id=schema_id,
+                                                                   metadata={"units": spec.units})
+        self._sequence[spec.topic] = 0
+        return spec.topic
 
     def write(self, topic, log_time_ns, message):
         seq = self._sequence[topic]
         self._sequence[topic] = seq + 1
         self._writer.add_message(channel_id=self._channels[topic], log_time=int(log_time_ns),
-                                 publish_time=int(log_time_ns), sequence=seq,
-                                 data=json.dumps(message, separators=(",", ":")).encode("utf-8"))
+                                 publish_time=int(log_time_ns), sequence=seq, data=self.encoder.serialize(message))
 
     def metadata(self, name, data):
         self._writer.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
@@ -338,12 +580,9 @@ def _scene_parts(structure, cables=False):
     return parts
 
 
-def _stamp(ns):
-    return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
-
-
 def scene_message(parts, xyz, log_time_ns, magnification, thickness=2.0, decimals=6):
-    """One ``foxglove.SceneUpdate`` of the truss with node positions ``xyz`` (n_nodes, 3), m."""
+    """One ``foxglove.SceneUpdate`` of the truss with node positions ``xyz`` (n_nodes, 3), m, as a JSON dict
+    (Foxglove's JSON mapping; positions rounded to ``decimals`` digits of a metre)."""
     lines = []
     for _, nodes, local, rgba in parts:
         p = np.round(xyz[nodes], decimals)
@@ -354,7 +593,7 @@ def scene_message(parts, xyz, log_time_ns, magnification, thickness=2.0, decimal
                       "color": dict(zip("rgba", map(float, rgba))), "colors": [],
                       "indices": [int(i) for i in local.ravel()]})
     return {"deletions": [], "entities": [{
-        "timestamp": _stamp(log_time_ns), "frame_id": "cem", "id": "truss", "lifetime": {"sec": 0, "nsec": 0},
+        "timestamp": _stamp(log_time_ns), "frame_id": FRAME_ID, "id": "truss", "lifetime": {"sec": 0, "nsec": 0},
         "frame_locked": False,
         "metadata": [{"key": "magnification", "value": f"{magnification:.6g}"},
                      {"key": "components", "value": ",".join(c for c, *_ in parts)}],
@@ -380,8 +619,8 @@ def _node_shapes(structure, modes, mode_numbers, mode_shapes):
 
 
 def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_rate_hz=30.0, magnification=None,
-           metadata=None):
-    """Write a run into a sink (see the module docstring for the channels).
+           metadata=None, start_time_ns=None):
+    """Write a run into a sink (see the module docstring for the channels), in log-time order.
 
     Parameters
     ----------
@@ -389,6 +628,7 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
         ``cemsim.timedomain.random_test(..., keep_history=True)`` (or its ``history``), or a
         :class:`cemsim.fullsim.SimulationResult` (no truss scene: it keeps no modal coordinates).
     sink : McapSink, MemorySink or NullSink
+        Its encoding (protobuf or JSON) decides the messages.
     structure : StructuralModel, optional
         With the modal displacements of the run, draws the truss channel.
     modes : cemsim.modal.Modes, optional
@@ -403,11 +643,14 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
         model's extent.
     metadata : dict, optional
         Extra key/values of the ``cemsim`` metadata record.
+    start_time_ns : int, optional
+        Wall-clock time of the recording's start (ns since the Unix epoch): the log time of simulation time 0.
+        Default: now (``time.time_ns()``).
 
     Returns
     -------
     dict
-        What was written: topics with message counts, magnification.
+        What was written: topic -> message count, units, signals (the truss: rate and magnification).
     """
     from cemsim.errors import CemsimError
     from cemsim.viz.scene import check_excursion
@@ -416,7 +659,14 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
     t = run.time
     if t.ndim != 1 or t.size == 0:
         raise CemsimError("the run has no samples")
-    ns = np.round(t * 1e9).astype(np.int64)
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0) or t[0] < 0:
+        raise CemsimError("the run's times must be finite, >= 0 and never decrease")
+    if start_time_ns is None:
+        start_time_ns = time.time_ns()
+    elif not (isinstance(start_time_ns, (int, np.integer)) and 0 <= start_time_ns < 2**63 - 2**62):
+        raise CemsimError(f"start_time_ns must be an integer >= 0 (ns since the Unix epoch), got {start_time_ns!r}")
+    start_time_ns = int(start_time_ns)
+    ns = start_time_ns + np.round(t * 1e9).astype(np.int64)
     for topic, (names, values) in run.channels.items():
         if values.shape != (t.size, len(names)):
             raise CemsimError(f"{topic}: {values.shape} values for {t.size} samples of {len(names)} signals")
@@ -446,37 +696,53 @@ def record(result, sink, structure=None, modes=None, *, mode_shapes=None, scene_
         else:
             check_excursion("magnification", magnification, magnification * peak, extent)
         scene = picks, disp, parts
-    written = {}
-    for topic, (names, values) in run.channels.items():
-        schema_name, units, description = TOPICS[topic]
-        sink.register(topic, schema_name, numeric_schema(schema_name, names, units, description), units)
-        rows = values.tolist()
-        times = t.tolist()
-        for k in range(t.size):
-            msg = {"time_s": times[k]}
-            msg.update(zip(names, rows[k]))
-            sink.write(topic, ns[k], msg)
-        written[topic] = {"messages": int(t.size), "units": units, "signals": list(names)}
-    info = {**run.info, **(metadata or {})}
+    specs = [ChannelSpec(topic, *TOPICS[topic], names=tuple(names)) for topic, (names, _) in run.channels.items()]
     if scene is not None:
-        picks, disp, parts = scene
-        sink.register(SCENE_TOPIC, SCENE_SCHEMA, scene_schema(), "m")
-        for k, i in enumerate(picks):
-            sink.write(SCENE_TOPIC, ns[i], scene_message(parts, structure.xyz + magnification * disp[k], ns[i],
-                                                         magnification))
-        written[SCENE_TOPIC] = {"messages": int(picks.size), "units": "m", "rate_hz": float(scene_rate_hz),
-                                "magnification": float(magnification)}
+        specs.append(ChannelSpec(SCENE_TOPIC, SCENE_SCHEMA, SCENE_UNITS, SCENE_DESCRIPTION))
+    encoder = sink.encoder
+    for spec in specs:  # names that make no message are refused before anything is written
+        encoder.check(spec)
+    info = {**run.info, **(metadata or {})}
+    info["start_time_ns"] = start_time_ns
+    info["start_time_utc"] = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(start_time_ns // 1_000_000_000)) + (
+        f".{start_time_ns % 1_000_000_000:09d}Z")
+    info["encoding"] = encoder.name
+    info["log_time"] = "start_time_ns + simulation time (the messages' time_s), ns"
+    if scene is not None:
         info["scene_magnification"] = magnification
         info["scene_rate_hz"] = scene_rate_hz
-    info["units"] = "; ".join(f"{k}: {TOPICS[k][1]}" for k in run.channels) + (
-        f"; {SCENE_TOPIC}: m (magnified)" if SCENE_TOPIC in written else "")
-    sink.metadata("cemsim", info)
+    info["units"] = "; ".join(f"{s.topic}: {s.units}" for s in specs if s.names is not None) + (
+        f"; {SCENE_TOPIC}: m (magnified)" if scene is not None else "")
+    for spec in specs:
+        sink.register(spec)
+    sink.metadata("cemsim", info)  # before the messages: a cut file keeps it
+    # the messages in log-time order: at each sample every numeric channel, then the truss when it is drawn
+    channels = [(spec.topic, encoder.numeric(spec), values.tolist())
+                for spec, (_, values) in zip(specs, run.channels.values())]
+    times = t.tolist()
+    logs = ns.tolist()
+    frames = iter(enumerate(scene[0].tolist()) if scene is not None else ())
+    frame, pick = next(frames, (None, None))
+    for k in range(t.size):
+        for topic, message, rows in channels:
+            sink.write(topic, logs[k], message(times[k], rows[k]))
+        if k == pick:
+            _, disp, parts = scene
+            sink.write(SCENE_TOPIC, logs[k], encoder.scene(parts, structure.xyz + magnification * disp[frame],
+                                                           logs[k], magnification))
+            frame, pick = next(frames, (None, None))
+    written = {spec.topic: {"messages": int(t.size), "units": spec.units, "signals": list(spec.names)}
+               for spec in specs if spec.names is not None}
+    if scene is not None:
+        written[SCENE_TOPIC] = {"messages": int(scene[0].size), "units": SCENE_UNITS, "rate_hz": float(scene_rate_hz),
+                                "magnification": float(magnification)}
     return written
 
 
-def write_mcap(path, result, structure=None, modes=None, **options):
-    """Record a run into an MCAP file (zstd chunks); ``options`` as :func:`record`. Returns the :func:`record`
-    summary with ``path`` and ``bytes``.
+def write_mcap(path, result, structure=None, modes=None, *, encoding="protobuf", chunk_size=1024 * 1024,
+               **options):
+    """Record a run into an MCAP file (zstd chunks, ``encoding`` protobuf or json); ``options`` as :func:`record`.
+    Returns ``path``, ``bytes``, ``topics`` (the :func:`record` summary), ``encoding`` and ``start_time_ns``.
 
     Examples
     --------
@@ -486,19 +752,23 @@ def write_mcap(path, result, structure=None, modes=None, **options):
     from cemsim.errors import CemsimError
 
     path = check_mcap_path(path)
+    check_encoding(encoding)
     run_check = _as_run(result)  # bad input fails before the file is opened
     del run_check
     try:
-        sink = McapSink(path)
+        sink = McapSink(path, chunk_size=chunk_size, encoding=encoding)
     except OSError as exc:
         raise CemsimError(f"cannot write {path}: {exc}") from None
+    if options.get("start_time_ns") is None:
+        options["start_time_ns"] = time.time_ns()
     try:
         written = record(result, sink, structure, modes, **options)
     except BaseException:
         sink.abort()  # no half-written recording is left behind, an earlier one at the path stays
         raise
     sink.close()
-    return {"path": str(path), "bytes": path.stat().st_size, "topics": written}
+    return {"path": str(path), "bytes": path.stat().st_size, "topics": written, "encoding": encoding,
+            "start_time_ns": options["start_time_ns"]}
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -511,11 +781,12 @@ class RecordingContents:
     Attributes
     ----------
     channels : dict
-        topic -> dict signal name -> ndarray; ``"time_s"`` the message times (s), ``"log_time_ns"`` the log times.
+        topic -> dict signal name -> ndarray; ``"time_s"`` the simulation times (s), ``"log_time_ns"`` the log times
+        (ns since the Unix epoch: ``start_time_ns`` + simulation time).
     units : dict
         topic -> units (channel metadata).
     schemas : dict
-        topic -> (schema name, schema dict).
+        topic -> (schema name, schema): a JSON schema dict (JSON channels) or a protobuf ``FileDescriptorSet``.
     scene : dict
         The truss channel: ``log_time_ns`` (n,), ``points`` component -> (n, k, 3) m, ``indices`` component ->
         (m, 2), ``line_types`` component -> type, ``magnification``; empty without the channel.
@@ -524,6 +795,10 @@ class RecordingContents:
     recovery : dict
         How the file was read (:func:`read_records`): ``complete`` (False for a cut or damaged file), ``bytes``,
         ``bytes_lost`` (after the last complete record), ``messages`` recovered, ``last_log_time_ns``, ``error``.
+    encodings : dict
+        topic -> message encoding (``"protobuf"`` or ``"json"``).
+    start_time_ns : int or None
+        The recording's wall-clock start (the ``cemsim`` metadata record), ns since the Unix epoch.
     """
 
     channels: dict
@@ -532,6 +807,8 @@ class RecordingContents:
     scene: dict
     metadata: dict
     recovery: dict = field(default_factory=dict)
+    encodings: dict = field(default_factory=dict)
+    start_time_ns: int | None = None
 
 
 @dataclass(frozen=True)
@@ -608,15 +885,64 @@ def read_records(path, topics=None):
                 "last_log_time_ns": messages[-1][2].log_time if messages else None, "error": error}
     if not complete:
         last = recovery["last_log_time_ns"]
+        start = _start_time(meta)
+        start = messages[0][2].log_time if start is None and messages else start
         warnings.warn(f"{path}: the recording is incomplete (cut short or damaged: "
                       f"{error or 'no footer'}); recovered {len(messages)} messages from its complete chunks"
-                      + (f", up to log time {last / 1e9:.3f} s" if last is not None else "")
+                      + (f", up to {(last - start) / 1e9:.3f} s into the recording" if last is not None else "")
                       + f"; {lost} of {size} bytes ({100 * lost / max(size, 1):.1f} %) could not be read", stacklevel=2)
     return RawRecording(messages, meta, recovery)
 
 
+def _start_time(meta):
+    try:
+        return int(meta.get("cemsim", {})["start_time_ns"])
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
+def _decoder(schema, channel):
+    """A function bytes -> message for a channel: ``json.loads`` or the protobuf class of its schema
+    (``mcap-protobuf-support``'s decoder factory)."""
+    from cemsim.errors import CemsimError
+
+    if channel.message_encoding == "json":
+        return json.loads
+    if channel.message_encoding == "protobuf" and schema is not None:
+        from mcap_protobuf.decoder import DecoderFactory
+
+        decode = DecoderFactory().decoder_for("protobuf", schema)
+        if decode is not None:
+            return decode
+    raise CemsimError(f"{channel.topic}: messages encoded as {channel.message_encoding!r} "
+                      f"(schema {schema.encoding if schema else None!r}): cemsim reads protobuf and json")
+
+
+def _schema_of(schema):
+    if schema is None:
+        return None, None
+    if schema.encoding == "protobuf":
+        from google.protobuf.descriptor_pb2 import FileDescriptorSet
+
+        return schema.name, FileDescriptorSet.FromString(schema.data)
+    return schema.name, json.loads(schema.data)
+
+
+def _scene_lines(msg):
+    """(metadata dict, [(type, [(x, y, z) ...], indices)]) of a SceneUpdate's first entity, JSON or protobuf."""
+    if isinstance(msg, dict):
+        entity = msg["entities"][0]
+        meta = {kv["key"]: kv["value"] for kv in entity["metadata"]}
+        return meta, [(line["type"], [(p["x"], p["y"], p["z"]) for p in line["points"]], line["indices"])
+                      for line in entity["lines"]]
+    entity = msg.entities[0]
+    meta = {kv.key: kv.value for kv in entity.metadata}
+    return meta, [(line.type, [(p.x, p.y, p.z) for p in line.points], list(line.indices)) for line in entity.lines]
+
+
 def read_mcap(path, topics=None):
-    """Read an MCAP file written by :func:`write_mcap` back into arrays (see :class:`RecordingContents`).
+    """Read an MCAP file written by :func:`write_mcap` (protobuf or JSON) back into arrays (see
+    :class:`RecordingContents`).
 
     A cut recording (a writer killed before it finished) gives what its complete chunks hold, with a warning and
     ``recovery`` saying how much was lost (:func:`read_records`).
@@ -625,39 +951,55 @@ def read_mcap(path, topics=None):
 
     raw = read_records(path, topics)
     path = Path(path)
-    numeric, units, schemas = {}, {}, {}
+    numeric, units, schemas, encodings, decoders, fields = {}, {}, {}, {}, {}, {}
     meta = raw.metadata
     scene = {"log_time_ns": [], "points": {}, "indices": {}, "line_types": {}}
+    topic = None
     try:
         for schema, channel, message in raw.messages:
             topic = channel.topic
-            if topic not in schemas:
-                schemas[topic] = (schema.name, json.loads(schema.data)) if schema else (None, None)
+            decode = decoders.get(channel.id)
+            if decode is None:
+                decode = decoders[channel.id] = _decoder(schema, channel)
+                schemas[topic] = _schema_of(schema)
                 units[topic] = channel.metadata.get("units")
-            msg = json.loads(message.data)
+                encodings[topic] = channel.message_encoding
+            msg = decode(message.data)
             if schema is not None and schema.name == SCENE_SCHEMA:
                 scene["log_time_ns"].append(message.log_time)
-                entity = msg["entities"][0]
-                comps = next(kv["value"] for kv in entity["metadata"] if kv["key"] == "components").split(",")
-                scene["magnification"] = float(next(kv["value"] for kv in entity["metadata"]
-                                                    if kv["key"] == "magnification"))
-                for comp, line in zip(comps, entity["lines"]):
-                    scene["points"].setdefault(comp, []).append([[p["x"], p["y"], p["z"]]
-                                                                 for p in line["points"]])
-                    scene["indices"][comp] = np.asarray(line["indices"], int).reshape(-1, 2)
-                    scene["line_types"][comp] = line["type"]
+                entity_meta, lines = _scene_lines(msg)
+                comps = entity_meta["components"].split(",")
+                scene["magnification"] = float(entity_meta["magnification"])
+                if len(comps) != len(lines):
+                    raise ValueError(f"{len(lines)} lines for the {len(comps)} components {comps}")
+                for comp, (line_type, points, indices) in zip(comps, lines):
+                    scene["points"].setdefault(comp, []).append(points)
+                    scene["indices"][comp] = np.asarray(indices, int).reshape(-1, 2)
+                    scene["line_types"][comp] = int(line_type)
                 continue
             ch = numeric.setdefault(topic, {"log_time_ns": []})
             ch["log_time_ns"].append(message.log_time)
-            for k, v in msg.items():
+            if isinstance(msg, dict):
+                items = msg.items()
+            else:
+                names = fields.get(channel.id)
+                if names is None:
+                    names = fields[channel.id] = [f.name for f in msg.DESCRIPTOR.fields]
+                items = ((name, getattr(msg, name)) for name in names)
+            for k, v in items:
                 ch.setdefault(k, []).append(v)
-    except (ValueError, KeyError, TypeError, StopIteration, AttributeError) as exc:  # a message not of cemsim's
+    except CemsimError:
+        raise
+    except Exception as exc:  # a message not of cemsim's: KeyError, TypeError, a protobuf DecodeError, McapError...
         raise CemsimError(f"{path}: a message on {topic} is not one cemsim wrote ({type(exc).__name__}: "
                           f"{exc})") from None
     channels = {topic: {k: np.asarray(v) for k, v in ch.items()} for topic, ch in numeric.items()}
     if scene["log_time_ns"]:
         scene["log_time_ns"] = np.asarray(scene["log_time_ns"])
-        scene["points"] = {k: np.asarray(v, float) for k, v in scene["points"].items()}
+        try:
+            scene["points"] = {k: np.asarray(v, float) for k, v in scene["points"].items()}
+        except ValueError as exc:  # ragged: a component's node count changed between messages
+            raise CemsimError(f"{path}: the truss messages are not one cemsim wrote ({exc})") from None
     else:
         scene = {}
-    return RecordingContents(channels, units, schemas, scene, meta, raw.recovery)
+    return RecordingContents(channels, units, schemas, scene, meta, raw.recovery, encodings, _start_time(meta))
