@@ -7,7 +7,6 @@ fixtures) the payload boxes and the recording of a real digital-loop run.
 import math
 import re
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
@@ -167,31 +166,133 @@ def test_bad_mode_numbers_and_frame_counts_are_clear_errors(free_truss, free_tru
         scene.mode_shape_html(free_truss, free_truss_modes, [7], tmp_path / "x.htm")
 
 
+#: Injected into a copy of a mode page: after the load, the canvas as a PNG, the view direction (model axes) and
+#: the panel's bottom, in the page's opening view, then after choosing mode 8 in the picker, then all modes.
+_PICKER_PROBE = r"""<script>
+window.addEventListener('load', () => setTimeout(() => {
+  const T = MeshCat.THREE, out = {};
+  function state() {
+    viewer.animator.pause();
+    const images = [0.25, 0.75].map(phase => {  // a quarter and three quarters of the cycle: + and - the peak
+      viewer.animator.seek(phase * viewer.animator.duration);
+      return viewer.capture_image();
+    });
+    const d = new T.Vector3();
+    viewer.camera.getWorldDirection(d);
+    d.applyQuaternion(viewer.scene.quaternion.clone().invert());  // three.js's y-up world -> the model's z-up
+    const panel = document.getElementById('cemsim-panel').getBoundingClientRect();
+    return {images: images, shown: document.body.dataset.shown, look: d.toArray(),
+            panel_bottom: panel.bottom, width: viewer.renderer.domElement.width};
+  }
+  function pick(value) {
+    const radio = document.querySelector('input[name="cemsim-mode"][value="' + value + '"]');
+    radio.checked = true;
+    radio.dispatchEvent(new Event('change'));
+  }
+  out.opening = state();
+  pick('mode_8'); out.mode_8 = state();
+  pick('all'); out.all = state();
+  const pre = document.createElement('pre');
+  pre.id = 'picker-probe';
+  pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+}, 200));
+</script>"""
+
+
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="no chromium binary (Debian package 'chromium')")
-def test_headless_chromium_draws_the_modes(free_truss, free_truss_modes, tmp_path):
-    path, _ = scene.mode_shape_html(free_truss, free_truss_modes, [7, 8], tmp_path / "modes.html", n_frames=8)
-    png = tmp_path / "shot.png"
-    profile = tmp_path / "profile"
-    profile.mkdir()
-    subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-                    "--disable-quic", "--no-first-run", "--disable-background-networking",
-                    "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
-                    "--window-size=800,600", "--virtual-time-budget=2000", f"--screenshot={png}", path.as_uri()],
-                   check=True, capture_output=True, timeout=120)
+def test_the_page_opens_on_a_three_quarter_view_that_fills_the_window_and_the_picker_works(cem_structure, cem_modes,
+                                                                                            tmp_path):
+    import base64
+    import html as html_module
+    import io
+    import json
+
+    from conftest import chromium
     from PIL import Image
 
-    pixels = np.asarray(Image.open(png).convert("RGB")).astype(int)
-    r, b = pixels[..., 0], pixels[..., 2]
-    drawing = np.zeros(r.shape, bool)
-    drawing[100:] = True  # below the legend panel (whose colour squares must not count)
-    # the viewer's background is a blue gradient (B well above R): the truss lines (grey and the mode colours)
-    # are where R comes near B; mode 8's block (red, the lower one) is where R exceeds B
-    lines = drawing & (r >= b - 20)
-    reddish = drawing & (r > b + 10)
-    assert lines.sum() > 1000
-    assert reddish.sum() > 500
-    rows_lines, rows_red = np.nonzero(lines)[0], np.nonzero(reddish)[0]
-    assert rows_red.min() > rows_lines.min() + 50  # two blocks, mode 8 below mode 7
+    path, _ = scene.mode_shape_html(cem_structure, cem_modes, [7, 8, 9], tmp_path / "modes.html", n_frames=8)
+    probe = tmp_path / "probe.html"
+    probe.write_text(path.read_text(encoding="utf-8").replace("</body>", _PICKER_PROBE + "</body>"), encoding="utf-8")
+    done = chromium(["--dump-dom", probe.as_uri()], tmp_path, window="1280,800", budget_ms=4000)
+    found = re.search(r'<pre id="picker-probe">(.*?)</pre>', done.stdout, re.S)
+    assert found, done.stderr[-2000:]
+    states = json.loads(html_module.unescape(found.group(1)))
+
+    def classify(state):  # masks of what both phases of the cycle draw
+        masks = [_classify(np.asarray(Image.open(io.BytesIO(base64.b64decode(uri.split(",")[1]))).convert("RGB")),
+                           state) for uri in state["images"]]
+        return {k: masks[0][k] | masks[1][k] for k in masks[0]}, masks[0]["drawn"].shape
+
+    def _classify(pixels, state):
+        r, g, b = (pixels[..., k].astype(int) for k in range(3))
+        below = np.zeros(r.shape, bool)
+        below[int(state["panel_bottom"] * r.shape[1] / state["width"]) + 2:] = True  # the panel is HTML, not drawn
+        # the background is a vertical blue gradient (one colour a row, B 87-115 above R): the drawing is what differs
+        # from its row's median; the undeformed truss is grey (R near B), mode 8 red, mode 9 green
+        background = np.median(pixels, axis=1, keepdims=True).astype(int)
+        drawn = below & (np.abs(pixels.astype(int) - background).max(axis=2) > 30)
+        return {"drawn": drawn, "grey": below & (np.abs(r - b) < 40) & (np.abs(g - b) < 40) & (r > 90),
+                "red": below & (r > b + 40) & (r > g + 40), "green": below & (g > b + 40) & (g > r + 40)}
+
+    # the opening view: mode 7 alone, seen from the page's 3/4 direction, its drawing filling the window
+    opening, (height, width) = classify(states["opening"])
+    assert states["opening"]["shown"] == "mode_7"
+    look = -scene.view_direction()
+    assert np.allclose(states["opening"]["look"], look / np.linalg.norm(look), atol=1e-6)
+    assert look[2] < -0.3 and abs(look[0]) > 0.3 and abs(look[1]) > 0.5  # from above, off the truss's axis
+    assert opening["grey"].sum() > 5000, "the undeformed truss is not drawn"
+    rows, cols = np.nonzero(opening["drawn"])
+    free = height - states["opening"]["panel_bottom"]
+    span_x, span_y = np.ptp(cols) / width, np.ptp(rows) / free
+    assert max(span_x, span_y) > 0.88, (span_x, span_y)  # fitted to 92 % of the free width or height
+    assert abs(0.5 * (cols.min() + cols.max()) / width - 0.5) < 0.05  # centred across
+    assert abs((0.5 * (rows.min() + rows.max()) - states["opening"]["panel_bottom"]) / free - 0.5) < 0.05  # and down
+    assert opening["red"].sum() < 20 and opening["green"].sum() < 20  # modes 8 and 9 hidden
+    # the picker: mode 8 alone (red), refitted to the window
+    picked, _ = classify(states["mode_8"])
+    assert states["mode_8"]["shown"] == "mode_8"
+    assert picked["red"].sum() > 2000 and picked["green"].sum() < 20
+    rows, cols = np.nonzero(picked["drawn"])
+    assert max(np.ptp(cols) / width, np.ptp(rows) / free) > 0.88
+    # all modes: mode 8 and mode 9 both drawn, in blocks apart
+    every, _ = classify(states["all"])
+    assert states["all"]["shown"] == "all"
+    assert every["red"].sum() > 500 and every["green"].sum() > 500
+    red_rows, red_cols = np.nonzero(every["red"])
+    green_rows, green_cols = np.nonzero(every["green"])
+    apart = max(abs(red_rows.mean() - green_rows.mean()) / height, abs(red_cols.mean() - green_cols.mean()) / width)
+    assert apart > 0.2
+
+
+def test_the_camera_fit_fills_the_window_and_centres_the_drawing():
+    """fit_camera against a pinhole projection of its points: one direction spans the fill share exactly, the other
+    is centred; the panel's inset is kept free."""
+    rng = np.random.default_rng(4)
+    points = rng.normal(size=(300, 3)) * [8.0, 1.0, 2.0] + [3.0, -1.0, 0.5]
+    direction = scene.view_direction()
+    for aspect, inset in ((16 / 9, 0.0), (16 / 9, 0.2), (0.6, 0.1)):
+        target, distance = scene.fit_camera(points, direction, aspect, fill=0.9, inset_top=inset)
+        camera = target + distance * direction
+        forward = -direction
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        up = np.cross(right, forward)
+        q = points - camera
+        tan_v = np.tan(np.radians(scene.CAMERA_FOV_DEG / 2))
+        x, y = (q @ right) / (q @ forward) / (tan_v * aspect), (q @ up) / (q @ forward) / tan_v  # NDC
+        x_span, y_span = (x.min(), x.max()), (y.min(), y.max())
+        y_top = 0.9 - 2 * inset
+        on_x = np.isclose(x_span, (-0.9, 0.9), atol=1e-9).all()
+        on_y = np.isclose(y_span, (-0.9, y_top), atol=1e-9).all()
+        assert on_x or on_y, (x_span, y_span)
+        assert x_span[0] >= -0.9 - 1e-9 and x_span[1] <= 0.9 + 1e-9 and y_span[0] >= -0.9 - 1e-9
+        assert y_span[1] <= y_top + 1e-9
+        if on_x:  # the other direction centred in its free span
+            assert np.isclose(sum(y_span), -0.9 + y_top, atol=1e-9)
+        else:
+            assert np.isclose(sum(x_span), 0.0, atol=1e-9)
+        assert np.isclose(np.linalg.norm(camera - target), distance, rtol=1e-12)
 
 
 # ------------------------------------------------------------------------------------------------------------

@@ -471,8 +471,11 @@ class _CommandRecorder:
         self.meshcat, self.umsgpack = _meshcat()
         self.commands = []
 
+    def pack(self, command):
+        return self.umsgpack.packb(_plain(command.lower()))
+
     def send(self, command):
-        self.commands.append(self.umsgpack.packb(_plain(command.lower())))
+        self.commands.append(self.pack(command))
 
     def path(self, *parts):
         """A path under /meshcat (the scene's own objects)."""
@@ -504,8 +507,110 @@ def _translation(vec):
     return T
 
 
-def _scene_commands(structure, modes, mode_numbers, *, scale, n_frames, fps, cables):
-    """The drawing commands of the mode-shape page and the frames drawn."""
+#: The page's and the live view's camera: azimuth (deg, from -y towards -x: in front of the truss, off its -x end)
+#: and elevation (deg) of the direction from the model to the camera (a 3/4 view)
+VIEW_AZIMUTH_DEG = 35.0
+VIEW_ELEVATION_DEG = 25.0
+#: Vertical field of view of the camera (deg; meshcat's default 75 deg distorts a long truss seen from near by)
+CAMERA_FOV_DEG = 30.0
+#: Share of the window the drawing may fill (each side keeps half the rest)
+FILL = 0.92
+
+
+def view_direction(azimuth_deg=VIEW_AZIMUTH_DEG, elevation_deg=VIEW_ELEVATION_DEG):
+    """Unit vector from the model to the camera (model axes, z up) of a view from ``azimuth_deg`` (from -y
+    towards -x) and ``elevation_deg`` above the horizon."""
+    a, e = np.radians(azimuth_deg), np.radians(elevation_deg)
+    return np.array([-np.sin(a) * np.cos(e), -np.cos(a) * np.cos(e), np.sin(e)])
+
+
+def fit_camera(points, direction, aspect, fov_deg=CAMERA_FOV_DEG, fill=FILL, inset_top=0.0):
+    """Target and distance of a perspective camera looking along ``-direction`` (z up) that shows ``points``
+    (k, 3) as large as they fit: their projection spans ``fill`` of the window's width or of its height
+    (aspect = width / height) and is centred in the other, with the top ``inset_top`` share of the height left
+    free (the page's panel). The page's JavaScript does the same for the window it is shown in.
+
+    In the camera's axes (right, up, -direction) a point at (X, Y, Z) is drawn inside the window when ``X - a``
+    lies within +-``tan(fov_h / 2) fill (e - Z)`` (likewise Y), with (a, b, e) the camera position's coordinates:
+    bounds linear in (a, b, e), so the nearest camera is closed-form (the centring is a bisection).
+    """
+    u = np.asarray(direction, float) / np.linalg.norm(direction)
+    right = np.cross(-u, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, -u)
+    tan_v = np.tan(np.radians(fov_deg) / 2)
+    points = np.asarray(points, float).reshape(-1, 3)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    X, Y, Z = points @ right, points @ up, points @ u
+
+    def axis(C, low, high):  # window span [low, high] as tangents: nearest e, and the centring coordinate at e
+        upper, lower = np.max(C + high * Z), np.min(C + low * Z)
+
+        def centre(e):  # the feasible a span [upper - high e, lower - low e]: bisect for a centred projection
+            a, b = upper - high * e, lower - low * e
+            for _ in range(60):
+                m = 0.5 * (a + b)
+                t = (C - m) / (e - Z)
+                a, b = (m, b) if t.max() + t.min() > low + high else (a, m)
+            return 0.5 * (a + b)
+
+        return (upper - lower) / (high - low), centre
+
+    e_x, a_of = axis(X, -fill * tan_v * aspect, fill * tan_v * aspect)
+    e_y, b_of = axis(Y, -fill * tan_v, (fill - 2.0 * inset_top) * tan_v)
+    e = max(e_x, e_y)
+    camera = a_of(e) * right + b_of(e) * up + e * u
+    distance = float(e - 0.5 * (lo + hi) @ u)  # the orbit centre at the depth of the box's centre
+    return camera - distance * u, distance
+
+
+def _hull_points(points):
+    """The vertices of the convex hull of ``points`` (k, 3): what a camera fit needs of a drawing (all of it, when
+    it is flat)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    points = np.unique(np.asarray(points, float), axis=0)
+    try:
+        return points[ConvexHull(points).vertices]
+    except (QhullError, ValueError):  # flat or degenerate: every point
+        return points
+
+
+def block_offsets(n_blocks, columns, cell, direction):
+    """Offsets (n, 3) of ``n_blocks`` mode blocks in a grid of ``columns`` (filled left to right, top down) of cells
+    ``cell = (width, height)`` (m), centred on the origin: rows along the view's horizontal right (all blocks at
+    the same depth, so drawn at the same size), columns along z. The page's script lays out its "all modes" view
+    the same way."""
+    rows = -(-n_blocks // columns)
+    right = _view_right(direction)
+    return np.array([(i % columns - 0.5 * (columns - 1)) * cell[0] * right
+                     + [0.0, 0.0, (0.5 * (rows - 1) - i // columns) * cell[1]] for i in range(n_blocks)])
+
+
+def _view_right(direction):
+    right = np.cross(-np.asarray(direction, float), [0.0, 0.0, 1.0])
+    return right / np.linalg.norm(right)
+
+
+def best_columns(points, cell, direction, aspect, **fit):
+    """The number of columns of the grid that draws every block (``points``: one (k, 3) array each, in its block's
+    axes) largest in a window of ``aspect``: the grid whose fitted camera (:func:`fit_camera`) is nearest."""
+    best = None
+    for columns in range(1, len(points) + 1):
+        offsets = block_offsets(len(points), columns, cell, direction)
+        _, distance = fit_camera(np.concatenate([p + o for p, o in zip(points, offsets)]), direction, aspect, **fit)
+        if best is None or distance < best[1] * (1 - 1e-9):
+            best = columns, distance
+    return best[0]
+
+
+def _scene_commands(structure, modes, mode_numbers, *, scale, n_frames, fps, cables, aspect=16 / 9):
+    """The drawing commands of the mode-shape page and the live view, the frames drawn, and the view the page's
+    script needs (the view direction, each block's hull points in its own axes, the grid cell, the scene's origin).
+
+    The commands draw every mode, in the grid of :func:`best_columns` for ``aspect``, under a camera that fits them
+    all (:func:`fit_camera`): the live view shows that; the page's script then opens on one mode.
+    """
     from meshcat.commands import SetAnimation, SetObject, SetProperty, SetTransform
 
     rec = _CommandRecorder()
@@ -518,18 +623,26 @@ def _scene_commands(structure, modes, mode_numbers, *, scale, n_frames, fps, cab
     centre = 0.5 * (body.min(axis=0) + body.max(axis=0))
     extent = np.ptp(body, axis=0)
     amplitude = max((np.abs(f.positions - f.positions[len(f.levels) // 2][None]).max() for f in frames), default=0.0)
-    step = 1.25 * (extent[2] + 2.0 * amplitude) + 0.05 * extent.max()
-    # one block per mode, stacked downwards in the order given; the whole scene centred on the origin
+    ends = segments.reshape(-1)
+    hulls = [_hull_points(np.concatenate([f.positions.reshape(-1, 3), structure.xyz[ends]]) - centre)
+             for f in frames]
+    direction = view_direction()
+    across = np.concatenate(hulls) @ _view_right(direction)  # the drawings' width across the view
+    cell = (1.1 * float(np.ptp(across)), 1.25 * (extent[2] + 2.0 * amplitude) + 0.05 * extent.max())
+    columns = best_columns(hulls, cell, direction, aspect)
+    offsets = block_offsets(len(frames), columns, cell, direction)
+    target, distance = fit_camera(np.concatenate([h + o for h, o in zip(hulls, offsets)]), direction, aspect)
+    # meshcat 0.3.2 cannot move its orbit centre (the origin) from Python: the scene moves instead, so that the
+    # view is centred on the origin (the page's script moves the orbit centre for its other views)
+    origin = -centre - target
     rec.send(SetProperty("visible", False, rec.viewer_path("Grid")))
     rec.send(SetProperty("visible", False, rec.viewer_path("Axes")))
-    top = 0.5 * step * (len(frames) - 1)
-    rec.send(SetTransform(_translation(-centre + [0.0, 0.0, top]), rec.path("cemsim")))
+    rec.send(SetTransform(_translation(origin), rec.path("cemsim")))
     reference = g.LineBasicMaterial(color=0xbbbbbb, transparent=True, opacity=0.6)
     animation = anim_mod.Animation(default_framerate=fps)
-    ends = segments.reshape(-1)
     for i, f in enumerate(frames):
         block = f"mode_{f.mode_number}"
-        rec.send(SetTransform(_translation([0.0, 0.0, -i * step]), rec.path("cemsim", block)))
+        rec.send(SetTransform(_translation(offsets[i]), rec.path("cemsim", block)))
         rest = structure.xyz[ends].T.astype(np.float32)
         rec.send(SetObject(g.LineSegments(g.PointsGeometry(rest), reference), path=rec.path("cemsim", block, "rest")))
         material = g.LineBasicMaterial(color=_MODE_COLOURS[i % len(_MODE_COLOURS)])
@@ -541,27 +654,40 @@ def _scene_commands(structure, modes, mode_numbers, *, scale, n_frames, fps, cab
             for k in range(n_frames + 1):
                 clip.current_frame = k
                 clip.set_property("visible", "boolean", bool(f.sequence[k % n_frames] == j))
-    camera_distance = 0.8 * max(extent[0], step * len(frames))
-    rec.send(SetProperty("position", [0.0, 0.0, float(camera_distance)],
-                         rec.viewer_path("Cameras", "default", "rotated", "<object>")))
+    # the camera is a child of /Cameras/default/rotated (turned +90 deg about x: three.js's y-up is the scene's
+    # z-up), so a position (x, y, z) of the scene is (x, z, -y) there
+    position = distance * direction
+    camera = rec.viewer_path("Cameras", "default", "rotated", "<object>")
+    for key, value in (("fov", CAMERA_FOV_DEG), ("near", distance / 1000), ("far", distance * 20)):
+        rec.send(SetProperty(key, float(value), camera))
+    rec.send(SetProperty("position", [float(position[0]), float(position[2]), float(-position[1])], camera))
     rec.send(SetAnimation(animation, play=True, repetitions=1_000_000))
-    return rec.commands, frames
+    view = {"direction": direction.tolist(), "fov_deg": CAMERA_FOV_DEG, "fill": FILL, "cell": [float(c) for c in cell],
+            "origin": (origin + centre).tolist(),  # meshcat's frame = the blocks' axes + origin + block offset
+            "blocks": [{"name": f"mode_{f.mode_number}", "mode": f.mode_number,
+                        "points": np.round(h, 4).ravel().tolist()} for f, h in zip(frames, hulls)]}
+    return rec.commands, frames, view
 
 
 _PAGE = """<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{title}</title>
 <style>
-body {{ margin: 0; }}
+body {{ margin: 0; overflow: hidden; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#cemsim-legend {{ position: absolute; top: 8px; left: 8px; font: 13px sans-serif; background: rgba(255,255,255,0.8);
-  padding: 6px 10px; border-radius: 4px; }}
+#cemsim-panel {{ position: absolute; top: 8px; left: 8px; font: 13px sans-serif; background: rgba(255,255,255,0.85);
+  padding: 6px 10px; border-radius: 4px; max-width: 60vw; }}
+#cemsim-panel label {{ display: block; cursor: pointer; }}
+#cemsim-panel .swatch {{ display: inline-block; width: 10px; height: 10px; margin: 0 4px 0 2px; }}
+#cemsim-panel .hint {{ color: #555; font-size: 12px; margin-top: 3px; }}
+#cemsim-panel button {{ font: inherit; font-size: 12px; margin-top: 3px; cursor: pointer; }}
 </style></head>
 <body>
 <div id="meshcat-pane"></div>
-<div id="cemsim-legend">{legend}</div>
+<div id="cemsim-panel">{panel}</div>
 <script>{viewer_js}</script>
 <script type="application/json" id="cemsim-commands">{commands}</script>
+<script type="application/json" id="cemsim-view">{view}</script>
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 var cemsimCommands = JSON.parse(document.getElementById("cemsim-commands").textContent);
@@ -571,6 +697,125 @@ for (var i = 0; i < cemsimCommands.length; i++) {{
   for (var j = 0; j < text.length; j++) {{ bytes[j] = text.charCodeAt(j); }}
   viewer.handle_command_bytearray(bytes);  // in call order: objects first, then the animation
 }}
+var cemsimView = JSON.parse(document.getElementById("cemsim-view").textContent);
+cemsimView.shown = cemsimView.blocks[0].name;
+
+// the camera that shows the chosen blocks filling the window (as fit_camera in cemsim/viz/scene.py)
+function cemsimFit() {{
+  return cemsimFitPoints(cemsimPoints(cemsimView.shown), true);
+}}
+
+// the hull points of the shown blocks in meshcat's frame, at their blocks' offsets
+function cemsimPoints(shown) {{
+  var T = MeshCat.THREE, corners = [];
+  cemsimView.blocks.forEach((b, i) => {{
+    if (shown !== "all" && b.name !== shown) {{ return; }}
+    var shift = new T.Vector3().fromArray(cemsimView.origin).add(new T.Vector3().fromArray(cemsimView.offsets[i]));
+    for (var k = 0; k < b.points.length; k += 3) {{ corners.push(new T.Vector3().fromArray(b.points, k).add(shift)); }}
+  }});
+  return corners;
+}}
+
+// the grid of the "all modes" view with the largest drawing (as best_columns in cemsim/viz/scene.py)
+function cemsimOffsets(columns) {{  // rows along the view's horizontal right, columns along z
+  var n = cemsimView.blocks.length, rows = Math.ceil(n / columns), c = cemsimView.cell, d = cemsimView.direction;
+  var norm = Math.hypot(d[0], d[1]), right = [-d[1] / norm, d[0] / norm];  // (-d) x z
+  return cemsimView.blocks.map((b, i) => {{
+    var across = (i % columns - 0.5 * (columns - 1)) * c[0];
+    return [across * right[0], across * right[1], (0.5 * (rows - 1) - Math.floor(i / columns)) * c[1]];
+  }});
+}}
+function cemsimLayout() {{
+  var best = null;
+  for (var columns = 1; columns <= cemsimView.blocks.length; columns++) {{
+    cemsimView.offsets = cemsimOffsets(columns);
+    var distance = cemsimFitPoints(cemsimPoints("all"), false);
+    if (best === null || distance < best[1] * (1 - 1e-9)) {{ best = [columns, distance]; }}
+  }}
+  cemsimView.offsets = cemsimOffsets(best[0]);
+  cemsimView.columns = best[0];
+  cemsimView.blocks.forEach((b, i) => viewer.scene_tree.find(["meshcat", "cemsim", b.name]).object.position
+    .fromArray(cemsimView.offsets[i]));
+}}
+
+// place the camera for the points (or, with apply false, only say how far it would be)
+function cemsimFitPoints(corners, apply) {{
+  var T = MeshCat.THREE, cam = viewer.camera, pane = document.getElementById("meshcat-pane");
+  var lo = [0, 1, 2].map(k => Math.min(...corners.map(c => c.getComponent(k))));
+  var hi = [0, 1, 2].map(k => Math.max(...corners.map(c => c.getComponent(k))));
+  // all in meshcat's frame (z up; the three.js scene is turned -90 deg about x), as cemsimView's corners are
+  var root = viewer.scene;
+  root.updateMatrixWorld(true);  // before the first render the world matrices are not set yet
+  var u = new T.Vector3().fromArray(cemsimView.direction).normalize();
+  var right = new T.Vector3().crossVectors(u.clone().negate(), new T.Vector3(0, 0, 1)).normalize();
+  var up = new T.Vector3().crossVectors(right, u.clone().negate());
+  var aspect = pane.offsetWidth / window.innerHeight;
+  var tanV = Math.tan(cemsimView.fov_deg * Math.PI / 360), tanH = tanV * aspect, fill = cemsimView.fill;
+  var panel = document.getElementById("cemsim-panel");
+  var inset = Math.min(0.4, (panel.offsetTop + panel.offsetHeight) / window.innerHeight);
+  var X = corners.map(c => c.dot(right)), Y = corners.map(c => c.dot(up)), Z = corners.map(c => c.dot(u));
+  function axis(C, low, high) {{  // window span [low, high] as tangents: nearest e, and the centring coordinate
+    var upper = Math.max(...C.map((c, i) => c + high * Z[i])), lower = Math.min(...C.map((c, i) => c + low * Z[i]));
+    function centre(e) {{  // bisect the feasible span [upper - high e, lower - low e] for a centred projection
+      var a = upper - high * e, b = lower - low * e;
+      for (var k = 0; k < 60; k++) {{
+        var m = 0.5 * (a + b), t = C.map((c, i) => (c - m) / (e - Z[i]));
+        if (Math.max(...t) + Math.min(...t) > low + high) {{ a = m; }} else {{ b = m; }}
+      }}
+      return 0.5 * (a + b);
+    }}
+    return [(upper - lower) / (high - low), centre];
+  }}
+  var ax = axis(X, -fill * tanH, fill * tanH), ay = axis(Y, -fill * tanV, (fill - 2 * inset) * tanV);
+  var e = Math.max(ax[0], ay[0]);
+  var centre = new T.Vector3((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2);
+  var distance = e - centre.dot(u);
+  if (!apply) {{ return distance; }}
+  var camera = right.clone().multiplyScalar(ax[1](e)).addScaledVector(up, ay[1](e)).addScaledVector(u, e);
+  var target = camera.clone().addScaledVector(u, -distance);
+  // the camera's parent (/Cameras/default/rotated) has no transform in three.js's world (its +90 deg about x undoes
+  // the scene's -90 deg), and OrbitControls takes its target in world coordinates
+  cam.position.copy(root.localToWorld(camera.clone()));
+  viewer.controls.target.copy(root.localToWorld(target.clone()));
+  cam.fov = cemsimView.fov_deg;
+  cam.near = distance / 1000;
+  cam.far = distance * 20;
+  cam.aspect = aspect;
+  cam.updateProjectionMatrix();
+  viewer.controls.update();
+  viewer.set_dirty();
+  return distance;
+}}
+
+function cemsimShow(name) {{
+  if (name !== "all" && !cemsimView.blocks.some(b => b.name === name)) {{ name = cemsimView.blocks[0].name; }}
+  cemsimView.shown = name;
+  cemsimLayout();
+  cemsimView.blocks.forEach(b => viewer.set_property(["meshcat", "cemsim", b.name], "visible",
+                                                     name === "all" || b.name === name));
+  var radio = document.querySelector('input[name="cemsim-mode"][value="' + name + '"]');
+  if (radio) {{ radio.checked = true; }}
+  document.body.dataset.shown = name;
+  cemsimFit();
+}}
+
+document.querySelectorAll('input[name="cemsim-mode"]').forEach(r => r.addEventListener("change", () => {{
+  cemsimShow(r.value);
+  if (location.protocol !== "about:") {{ history.replaceState(null, "", "#" + (r.value === "all" ? "all" :
+                                                                             "mode=" + r.value.slice(5))); }}
+}}));
+document.getElementById("cemsim-play").addEventListener("click", e => {{
+  if (viewer.animator.playing) {{ viewer.animator.pause(); e.target.textContent = "play"; }}
+  else {{ viewer.animator.play(); e.target.textContent = "pause"; }}
+}});
+function cemsimFromHash() {{  // #all, #mode=8: the view to open on (default: the first mode)
+  var h = location.hash.slice(1);
+  cemsimShow(h === "all" ? "all" : h.startsWith("mode=") ? "mode_" + h.slice(5) : cemsimView.blocks[0].name);
+}}
+window.addEventListener("resize", () => {{ cemsimLayout(); cemsimFit(); }});
+window.addEventListener("hashchange", cemsimFromHash);
+requestAnimationFrame(cemsimFromHash);  // after the viewer has sized its pane
+cemsimFromHash();
 </script>
 </body>
 </html>
@@ -587,10 +832,13 @@ def _viewer_js():
 def mode_shape_html(structure, modes, mode_numbers, path, *, scale=None, n_frames=24, fps=24, cables=False):
     """Write a self-contained HTML page (no network: meshcat's bundled viewer inlined) animating mode shapes.
 
-    Each mode is drawn in its own block, stacked from the top down in the order given, in its own colour over the
-    undeformed truss (grey): a flip-book of ``n_frames`` frames per cycle (one ``LineSegments`` object per distinct
-    frame, shown by a visibility track), all modes with the same period ``n_frames / fps`` s. The camera looks at
-    the side (x-z plane); drag to rotate, the panel on the right toggles modes and controls the animation.
+    Each mode is drawn in its own block in its own colour over the undeformed truss (grey): a flip-book of
+    ``n_frames`` frames per cycle (one ``LineSegments`` object per distinct frame, shown by a visibility track), all
+    modes with the same period ``n_frames / fps`` s. The page opens on a 3/4 view of the first mode that fills the
+    window (:func:`fit_camera`, refitted when the window is resized); the panel's mode picker shows one mode or all
+    of them (a column of blocks, a grid beyond three), and the address ``page.html#mode=8`` or ``page.html#all``
+    opens on that view. Drag to rotate, scroll to zoom, right-drag to pan; meshcat's own controls (top right) keep
+    the animation's speed and scrubber.
 
     Parameters
     ----------
@@ -622,19 +870,29 @@ def mode_shape_html(structure, modes, mode_numbers, path, *, scale=None, n_frame
     mode_numbers = [int(n) for n in mode_numbers]
     if not mode_numbers:
         raise CemsimError("no modes to draw")
+    if len(set(mode_numbers)) != len(mode_numbers):
+        raise CemsimError(f"modes {mode_numbers}: each mode once")
     if not (np.isfinite(fps) and fps > 0):
         raise CemsimError(f"fps must be a positive number, got {fps!r}")
-    commands, frames = _scene_commands(structure, modes, mode_numbers, scale=scale, n_frames=n_frames, fps=fps,
-                                       cables=cables)
-    legend = "<br>".join(
-        f'<span style="color:#{_MODE_COLOURS[i % len(_MODE_COLOURS)]:06x}">&#9632;</span> mode {f.mode_number}: '
-        f"{f.freq_hz:.3f} Hz, {html.escape(f.description)} (peak {np.abs(f.scale) * _peak(f):.3g} m drawn)"
-        for i, f in enumerate(frames))
-    legend = (f"<b>{html.escape(structure.name)}</b>: mode shapes, top to bottom (magnified; undeformed in grey)"
-              f"<br>{legend}")
+    commands, frames, view = _scene_commands(structure, modes, mode_numbers, scale=scale, n_frames=n_frames, fps=fps,
+                                             cables=cables)
+    choices = [
+        f'<label><input type="radio" name="cemsim-mode" value="mode_{f.mode_number}"{" checked" if i == 0 else ""}>'
+        f'<span class="swatch" style="background:#{_MODE_COLOURS[i % len(_MODE_COLOURS)]:06x}"></span>'
+        f"mode {f.mode_number}: {f.freq_hz:.3f} Hz, {html.escape(f.description)} (peak "
+        f"{np.abs(f.scale) * _peak(f):.3g} m drawn)</label>"
+        for i, f in enumerate(frames)]
+    if len(frames) > 1:
+        choices.append('<label><input type="radio" name="cemsim-mode" value="all">all modes (in the order '
+                       "listed: left to right, top down)</label>")
+    panel = (f"<b>{html.escape(structure.name)}</b>: mode shapes (magnified; undeformed in grey)"
+             + "".join(choices)
+             + '<div class="hint"><button id="cemsim-play" type="button">pause</button> drag: rotate, scroll: '
+               "zoom, right-drag: pan; speed and scrubber: meshcat's controls (top right)</div>")
     page = _PAGE.format(title=html.escape(f"{structure.name} mode shapes {', '.join(map(str, mode_numbers))}"),
-                        legend=legend, viewer_js=_viewer_js(),
-                        commands=json.dumps([base64.b64encode(c).decode("ascii") for c in commands]))
+                        panel=panel, viewer_js=_viewer_js(),
+                        commands=json.dumps([base64.b64encode(c).decode("ascii") for c in commands]),
+                        view=json.dumps(view).replace("</", "<\\/"))
     from cemsim.io.atomic import write_text
 
     try:
@@ -697,8 +955,8 @@ def live_view(structure, modes=None, mode_numbers=(), *, scale=None, n_frames=24
     if open:
         vis.open()
     if modes is not None and len(mode_numbers):
-        commands, _ = _scene_commands(structure, modes, list(mode_numbers), scale=scale, n_frames=n_frames, fps=fps,
-                                      cables=cables)
+        commands, _, _ = _scene_commands(structure, modes, list(mode_numbers), scale=scale, n_frames=n_frames,
+                                         fps=fps, cables=cables)
         for data in commands:
             import umsgpack
 
