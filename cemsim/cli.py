@@ -281,6 +281,12 @@ def _build_parser():
                       help="output: modes .html (animated) or .glb (peaks), model .glb (default modes.html / "
                            "model.glb)")
     both.add_argument("--cables", action="store_true", help="also draw the suspension cables")
+    both.add_argument("--live", action="store_true",
+                      help="serve the drawing in a live meshcat viewer on 127.0.0.1 (prints its address) until "
+                           "Ctrl-C, instead of writing --out")
+    both.add_argument("--bind", default=None, metavar="ADDRESS",
+                      help="with --live: the address to listen on; only 127.0.0.1 (or localhost) is accepted: the "
+                           "viewer has no authentication (from another machine: ssh -L 7000:127.0.0.1:7000 HOST)")
     only = p.add_argument_group("options of `view modes` only")
     only.add_argument("--modes", default=None, metavar="N,N,...",
                       help="mode numbers as `cemsim modes` lists them (default 7,8,9: the first elastic modes)")
@@ -1244,8 +1250,22 @@ def _mode_list(text):
 def _view(args):
     from cemsim.viz.scene import check_scene_path
 
+    if args.bind is not None and not args.live:
+        raise CemsimError("--bind is the address of the live viewer: give --live too")
+    if args.live:
+        from cemsim.viz.meshcat_server import LOOPBACK
+
+        if args.out is not None:
+            raise CemsimError("--live serves the drawing in a browser, --out writes it to a file: give one of them")
+        if args.bind not in (None, LOOPBACK, "localhost"):
+            raise CemsimError(f"--bind {args.bind}: the live viewer listens on {LOOPBACK} only (it has no "
+                              f"authentication); to look from another machine, forward the port: "
+                              f"ssh -L 7000:{LOOPBACK}:7000 HOST")
     out = args.out or ("modes.html" if args.what == "modes" else "model.glb")
-    suffix = check_scene_path(out)  # before the (slow) model
+    if args.live:  # the live viewer draws what the page (modes) or the mesh (model) would hold
+        suffix = ".html" if args.what == "modes" else ".glb"
+    else:
+        suffix = check_scene_path(out)  # before the (slow) model
     if args.what == "model" and suffix != ".glb":
         raise CemsimError(f"{out}: `view model` writes a .glb mesh; animated mode shapes: `view modes --out FILE.html`")
     if args.what == "model":
@@ -1267,6 +1287,8 @@ def _view(args):
     from cemsim.viz.scene import export_glb, mode_shape_html
 
     structure = build_structure(args.model, cross_check=False)
+    if args.what == "model" and args.live:
+        return _view_live(args, structure)
     if args.what == "model":
         print(f"wrote {export_glb(structure, out, cables=args.cables)}")
         return 0
@@ -1276,6 +1298,8 @@ def _view(args):
     if max(numbers) > len(modes):
         raise CemsimError(f"mode {max(numbers)} does not exist below {args.fmax:g} Hz (--fmax): the modes are "
                           f"1..{len(modes)}")
+    if args.live:
+        return _view_live(args, structure, modes, numbers)
     if suffix == ".glb":
         path = export_glb(structure, out, modes=modes, mode_numbers=numbers, scale=args.scale, cables=args.cables)
         print(f"wrote {path}: the model and modes {', '.join(map(str, numbers))} at their peak (meshes "
@@ -1287,6 +1311,33 @@ def _view(args):
         print(f"mode {f.mode_number:>3}: {f.freq_hz:7.3f} Hz  {f.description}  (scale {f.scale:.4g} m sqrt(kg))")
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, offline)")
     return 0
+
+
+def _view_live(args, structure, modes=None, numbers=()):
+    """Serve the drawing in a live meshcat viewer (127.0.0.1 only) until Ctrl-C or SIGTERM."""
+    import time
+
+    from cemsim.viz.scene import live_view
+
+    args.interrupt_note = ": the live viewer was shut down"
+    vis = live_view(structure, modes, numbers, scale=args.scale, n_frames=args.frames, cables=args.cables,
+                    open=False)
+    server = vis.window.server_proc
+    try:
+        what = f"modes {', '.join(map(str, numbers))}" if numbers else "the model"
+        print(f"serving {structure.name}, {what}, at {vis.url()} (listening on 127.0.0.1 only); Ctrl-C stops",
+              flush=True)
+        while server.poll() is None:
+            time.sleep(0.25)
+        raise CemsimError(f"the meshcat server stopped (exit status {server.returncode})")
+    finally:
+        if server.poll() is None:
+            server.terminate()
+            try:
+                server.wait(timeout=10)
+            except Exception:  # noqa: BLE001 - it must not outlive the command
+                server.kill()
+                server.wait()
 
 
 def _record(args):
@@ -1621,8 +1672,8 @@ def main(argv=None):
         except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM as cemsim.errors.Interrupted
             _close_progress_bars()
             name = getattr(exc, "signal_name", "SIGINT")
-            print(f"cemsim: {args.command} stopped by {name}: files it was writing were not replaced",
-                  file=sys.stderr)
+            note = getattr(args, "interrupt_note", ": files it was writing were not replaced")
+            print(f"cemsim: {args.command} stopped by {name}{note}", file=sys.stderr)
             return getattr(exc, "exit_status", 130)
         except BrokenPipeError:  # pragma: no cover - e.g. piped into head
             return 0

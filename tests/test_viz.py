@@ -7,6 +7,7 @@ fixtures) the payload boxes and the recording of a real digital-loop run.
 import math
 import re
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -596,6 +597,10 @@ _run = run_cli
     (["view", "modes", "--frames", "1000000", "--out", "{tmp}/m.html"], "from 4 to 720"),
     (["view", "modes", "--frames", "6", "--out", "{tmp}/m.html"], "multiple of 4"),
     (["view", "modes", "--out", "{tmp}/missing/m.html"], "no writable folder"),
+    (["view", "modes", "--live", "--bind", "0.0.0.0"], "listens on 127.0.0.1 only"),
+    (["view", "model", "--live", "--bind", "::"], "listens on 127.0.0.1 only"),
+    (["view", "modes", "--bind", "127.0.0.1"], "--bind is the address of the live viewer: give --live"),
+    (["view", "modes", "--live", "--out", "{tmp}/m.html"], "give one of them"),
     (["record", "h2-a1.4", "--out", "{tmp}/run.txt"], "must end in .mcap"),
     (["record", "h2-a1.4", "--out", "{tmp}/missing/run.mcap"], "no writable folder"),
     (["plot", "model", "--out", "{tmp}/missing/m.png"], "no writable folder"),  # it created the folder
@@ -667,3 +672,49 @@ def test_cli_record_writes_protobuf_by_default(a14_controller, tmp_path, capsys)
     assert len(los["time_s"]) == 350 and re.search(r"/cem/los\s+350 messages\s+arc-sec", text)
     assert np.array_equal(los["log_time_ns"] - back.start_time_ns, np.round(los["time_s"] * 1e9).astype(np.int64))
     assert len(back.scene["log_time_ns"]) == 10
+
+
+def test_cli_live_view_serves_on_loopback_only_until_ctrl_c(tmp_path):
+    """`cemsim view modes --live`: the address printed serves the viewer, every socket the command and its server
+    listen on is 127.0.0.1 (psutil), and SIGINT ends it with one line, exit 130, the server gone."""
+    import os
+    import signal
+    import sys
+    import time
+    import urllib.request
+    from pathlib import Path
+
+    import psutil
+
+    model = tmp_path / "free.toml"
+    model.write_text(FREE_TRUSS_TOML, encoding="utf-8")
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, "-m", "cemsim.cli", "view", "modes", "--live", "--model", str(model),
+                             "--modes", "7,8", "--frames", "8", "--fmax", "120"],
+                            env={**os.environ, "PYTHONPATH": str(root), "PYTHONUNBUFFERED": "1"},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()  # the command prints its address once the drawing is sent
+        found = re.search(r"at (http://\S+) \(listening on 127\.0\.0\.1 only\); Ctrl-C stops", line)
+        assert found, (line, proc.poll())
+        url = found.group(1)
+        assert url.startswith("http://127.0.0.1:")
+        family = [psutil.Process(proc.pid)] + psutil.Process(proc.pid).children(recursive=True)
+        sockets = [(p.pid, c.laddr.ip, c.laddr.port) for p in family for c in p.net_connections(kind="inet")
+                   if c.status == psutil.CONN_LISTEN]
+        assert len(sockets) >= 2  # zmq and the HTTP/websocket page
+        assert {ip for _, ip, _ in sockets} == {"127.0.0.1"}, sockets
+        assert int(url.split(":")[2].split("/")[0]) in {port for _, _, port in sockets}
+        with urllib.request.urlopen(url, timeout=30) as page:
+            assert page.status == 200 and b"MeshCat" in page.read()
+        servers = [p for p in family if p.pid != proc.pid]
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130
+        assert err.splitlines() == ["cemsim: view stopped by SIGINT: the live viewer was shut down"], err
+        time.sleep(0.2)
+        assert not [p for p in servers if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()

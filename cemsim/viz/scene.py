@@ -576,6 +576,19 @@ def _hull_points(points):
         return points
 
 
+#: meshcat's camera object
+CAMERA_PATH = ("Cameras", "default", "rotated", "<object>")
+
+
+def _camera_properties(distance, direction):
+    """(key, value) of meshcat's camera looking at the origin from ``distance`` along ``direction``. The camera is a
+    child of /Cameras/default/rotated (turned +90 deg about x: three.js's y-up is the scene's z-up), so a position
+    (x, y, z) of the scene is (x, z, -y) there."""
+    position = distance * np.asarray(direction, float)
+    return [("fov", float(CAMERA_FOV_DEG)), ("near", float(distance / 1000)), ("far", float(distance * 20)),
+            ("position", [float(position[0]), float(position[2]), float(-position[1])])]
+
+
 def block_offsets(n_blocks, columns, cell, direction):
     """Offsets (n, 3) of ``n_blocks`` mode blocks in a grid of ``columns`` (filled left to right, top down) of cells
     ``cell = (width, height)`` (m), centred on the origin: rows along the view's horizontal right (all blocks at
@@ -654,13 +667,8 @@ def _scene_commands(structure, modes, mode_numbers, *, scale, n_frames, fps, cab
             for k in range(n_frames + 1):
                 clip.current_frame = k
                 clip.set_property("visible", "boolean", bool(f.sequence[k % n_frames] == j))
-    # the camera is a child of /Cameras/default/rotated (turned +90 deg about x: three.js's y-up is the scene's
-    # z-up), so a position (x, y, z) of the scene is (x, z, -y) there
-    position = distance * direction
-    camera = rec.viewer_path("Cameras", "default", "rotated", "<object>")
-    for key, value in (("fov", CAMERA_FOV_DEG), ("near", distance / 1000), ("far", distance * 20)):
-        rec.send(SetProperty(key, float(value), camera))
-    rec.send(SetProperty("position", [float(position[0]), float(position[2]), float(-position[1])], camera))
+    for key, value in _camera_properties(distance, direction):
+        rec.send(SetProperty(key, value, rec.viewer_path(*CAMERA_PATH)))
     rec.send(SetAnimation(animation, play=True, repetitions=1_000_000))
     view = {"direction": direction.tolist(), "fov_deg": CAMERA_FOV_DEG, "fill": FILL, "cell": [float(c) for c in cell],
             "origin": (origin + centre).tolist(),  # meshcat's frame = the blocks' axes + origin + block offset
@@ -941,6 +949,8 @@ def live_view(structure, modes=None, mode_numbers=(), *, scale=None, n_frames=24
     :func:`truss_mesh`.
     """
     import atexit
+    import contextlib
+    import io
 
     import meshcat
     from meshcat.visualizer import ViewerWindow
@@ -949,14 +959,17 @@ def live_view(structure, modes=None, mode_numbers=(), *, scale=None, n_frames=24
 
     proc, zmq_url, _ = start_server()
     atexit.register(lambda: (proc.poll() is None and proc.terminate(), proc.wait()))
-    window = ViewerWindow(zmq_url=zmq_url, start_server=False, server_args=[])
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the address itself: the caller says it
+        window = ViewerWindow(zmq_url=zmq_url, start_server=False, server_args=[])
     window.server_proc = proc
     vis = meshcat.Visualizer(window=window)
     if open:
         vis.open()
     if modes is not None and len(mode_numbers):
+        # fitted for a 4:3 window: the live page cannot refit to its window as the offline page does, and a
+        # narrower assumption keeps the drawing inside the usual wider ones
         commands, _, _ = _scene_commands(structure, modes, list(mode_numbers), scale=scale, n_frames=n_frames,
-                                         fps=fps, cables=cables)
+                                         fps=fps, cables=cables, aspect=4 / 3)
         for data in commands:
             import umsgpack
 
@@ -964,9 +977,17 @@ def live_view(structure, modes=None, mode_numbers=(), *, scale=None, n_frames=24
             vis.window.zmq_socket.send_multipart([cmd["type"].encode(), cmd.get("path", "").encode(), data])
             vis.window.zmq_socket.recv()
         return vis
+    from meshcat.commands import SetProperty
+    from meshcat.path import Path as ScenePath
+
     g = meshcat.geometry
     mesh = truss_mesh(structure, cables=cables)
     colour = np.asarray(mesh.visual.vertex_colors[:, :3], np.float32) / 255.0
+    direction = view_direction()
+    target, distance = fit_camera(_hull_points(np.asarray(mesh.vertices)), direction, 4 / 3)
+    vis["cemsim"].set_transform(_translation(-target))  # the orbit centre (the origin) on the model
     vis["cemsim"].set_object(g.TriangularMeshGeometry(mesh.vertices, mesh.faces, color=colour),
                              g.MeshLambertMaterial(vertexColors=True))
+    for key, value in _camera_properties(distance, direction):
+        vis.window.send(SetProperty(key, value, ScenePath(CAMERA_PATH)))
     return vis
