@@ -253,9 +253,9 @@ def calibrate(model=None, names=None, write=False, max_evaluations=400, progress
     best = {}
     bar = None
     if progress:
-        from tqdm import tqdm
+        from cemsim.progress import progress_bar
 
-        bar = tqdm(total=max_evaluations, desc="calibrating", unit="model", leave=False)
+        bar = progress_bar(max_evaluations, "calibrating", "model")
     n_extra = len(definition.extras.get("energy_targets", [])) + len(definition.extras.get("los_ratio_targets", []))
 
     class _BudgetSpent(Exception):

@@ -806,13 +806,39 @@ def _plant(args):
         check_writable(args.save)
     elif args.units != "report":
         raise CemsimError("--units sets the units of the matrices --save writes: give --save FILE")
-    structure = build_structure(args.model)
-    if args.damped is not None and args.form == "adf":
-        plant = damped_plant(structure, args.damped, inherent=args.ids, form="adf")
-    elif args.damped is not None:
-        plant = damped_plant(structure, args.damped, identified=args.ids)
+    from cemsim.progress import Steps
+
+    if args.damped is None:
+        names = ["model", "modes", "plant"]
+    elif args.form == "adf":
+        names = ["model"] + (["undamped modes"] if args.ids else []) + ["ADF plant"]
     else:
-        plant = plant_from_modes(solve_modes(structure), identified=args.ids)
+        names = ["model", "banded MSE"] + (["undamped modes"] if args.ids else []) + ["plant"]
+    steps = Steps("plant", names, enabled=not args.json)
+    structure = build_structure(args.model)
+    steps.advance()
+    if args.damped is not None and args.form == "adf":
+        modes = None
+        if args.ids:
+            modes = solve_modes(structure)
+            steps.advance()
+        plant = damped_plant(structure, args.damped, inherent=args.ids, form="adf", undamped_modes=modes)
+    elif args.damped is not None:
+        from cemsim.plant.build import damped_modal_data
+
+        modal_data = damped_modal_data(structure, args.damped)  # what damped_plant computes first
+        steps.advance()
+        modes = None
+        if args.ids:
+            modes = solve_modes(structure)
+            steps.advance()
+        plant = damped_plant(structure, args.damped, identified=args.ids, modal_data=modal_data,
+                             undamped_modes=modes)
+    else:
+        modes = solve_modes(structure)
+        steps.advance()
+        plant = plant_from_modes(modes, identified=args.ids)
+    steps.advance()
     summary = plant.summary()
     if args.save:
         from cemsim.plant.saved import save_plant
@@ -846,11 +872,20 @@ def _plant(args):
 
 
 def _openloop(args):
+    from cemsim.modal import solve_modes
     from cemsim.openloop import KEYS, TABLE_3_1, TABLE_4_17, open_loop_rms
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
 
-    result = open_loop_rms(build_structure(args.model), damped=args.damped, intensity=args.intensity,
-                           form=args.form)
+    steps = Steps("openloop", ["model", "modes", "undamped LOS"] + (
+        [f"damped plant ({args.form})", "damped LOS"] if args.damped else []), enabled=not args.json)
+    structure = build_structure(args.model)
+    steps.advance()
+    modes = solve_modes(structure)
+    steps.advance()
+    result = open_loop_rms(structure, damped=args.damped, intensity=args.intensity, form=args.form, modes=modes,
+                           on_step=steps.advance)
+    steps.close()
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -1186,10 +1221,22 @@ def _whatif(args):
         cases = whatif.loss_factor_cases(scales, layout)
     else:
         cases = whatif.group_cases(layout)
+    from cemsim.openloop import open_loop_rms
+    from cemsim.progress import Steps
+
+    cluster = bool(args.workers)
+    steps = Steps("whatif", ["model", "modes", "undamped LOS"] + ([f"dask cluster ({args.workers} workers)"]
+                                                                  if cluster else []), enabled=not args.json)
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
+    baseline = open_loop_rms(structure, modes=modes)
+    steps.advance()
     with _dask_client(args) as client:
-        result = whatif.sweep(structure, cases, modes=modes, client=client, progress=not args.json)
+        steps.close()  # the cluster is up: the sweep's own bar follows
+        result = whatif.sweep(structure, cases, modes=modes, client=client, progress=not args.json,
+                              baseline=baseline)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
         return 0
@@ -1212,7 +1259,13 @@ def _sensitivity(args):
     if args.parameters is not None:
         names = _comma_items(args.parameters, "--parameters", "parameter names",
                              "node_mass,gimbal_mass")
+    from cemsim.progress import Steps
+
+    # the models are built in the sweep (one a case, its bar); before it, only a local cluster takes long to start
+    steps = Steps("sensitivity", [f"dask cluster ({args.workers} workers)"],
+                  enabled=bool(args.workers) and not args.json)
     with _dask_client(args) as client:
+        steps.close()
         result = parameter_sensitivity(args.model, names, step=args.step, controller=args.controller, client=client,
                                        progress=not args.json)
     a14 = result.controller == "h2-a1.4"
@@ -1283,37 +1336,46 @@ def _view(args):
 
     if not 4 <= args.frames <= MAX_FRAMES or args.frames % 4:
         raise CemsimError(f"--frames must be a multiple of 4 from 4 to {MAX_FRAMES}, got {args.frames}")
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
     from cemsim.viz.scene import export_glb, mode_shape_html
 
+    drawing = "live viewer" if args.live else ("page" if suffix == ".html" else "mesh")
+    steps = Steps(f"view {args.what}", ["model"] + (["modes"] if args.what == "modes" else []) + [drawing])
     structure = build_structure(args.model, cross_check=False)
+    steps.advance()
     if args.what == "model" and args.live:
-        return _view_live(args, structure)
+        return _view_live(args, structure, steps=steps)
     if args.what == "model":
-        print(f"wrote {export_glb(structure, out, cables=args.cables)}")
+        path = export_glb(structure, out, cables=args.cables)
+        steps.advance()
+        print(f"wrote {path}")
         return 0
     from cemsim.modal import solve_modes
 
     modes = solve_modes(structure, fmax=args.fmax)
+    steps.advance()
     if max(numbers) > len(modes):
         raise CemsimError(f"mode {max(numbers)} does not exist below {args.fmax:g} Hz (--fmax): the modes are "
                           f"1..{len(modes)}")
     if args.live:
-        return _view_live(args, structure, modes, numbers)
+        return _view_live(args, structure, modes, numbers, steps=steps)
     if suffix == ".glb":
         path = export_glb(structure, out, modes=modes, mode_numbers=numbers, scale=args.scale, cables=args.cables)
+        steps.advance()
         print(f"wrote {path}: the model and modes {', '.join(map(str, numbers))} at their peak (meshes "
               f"'model', {', '.join(f'mode_{n}' for n in numbers)})")
         return 0
     path, frames = mode_shape_html(structure, modes, numbers, out, scale=args.scale, n_frames=args.frames,
                                    cables=args.cables)
+    steps.advance()
     for f in frames:
         print(f"mode {f.mode_number:>3}: {f.freq_hz:7.3f} Hz  {f.description}  (scale {f.scale:.4g} m sqrt(kg))")
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, offline)")
     return 0
 
 
-def _view_live(args, structure, modes=None, numbers=()):
+def _view_live(args, structure, modes=None, numbers=(), steps=None):
     """Serve the drawing in a live meshcat viewer (127.0.0.1 only) until Ctrl-C or SIGTERM."""
     import time
 
@@ -1322,6 +1384,8 @@ def _view_live(args, structure, modes=None, numbers=()):
     args.interrupt_note = ": the live viewer was shut down"
     vis = live_view(structure, modes, numbers, scale=args.scale, n_frames=args.frames, cables=args.cables,
                     open=False)
+    if steps is not None:
+        steps.advance()
     server = vis.window.server_proc
     try:
         what = f"modes {', '.join(map(str, numbers))}" if numbers else "the model"

@@ -50,7 +50,8 @@ def fitted_ratios(structure):
     return sorted(str(t["output"]) for t in targets if t.get("reference") == CALIBRATION_TARGET[0])
 
 
-def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identified=True, modes=None, form="mse"):
+def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identified=True, modes=None, form="mse",
+                  on_step=None):
     """Open-loop RMS LOS (arc-sec) for band-limited random thruster commands.
 
     Parameters
@@ -73,6 +74,9 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
         Damped plant form (:func:`cemsim.plant.damped_plant`): MSE modal damping, or the reduced ADF model (the
         struts' measured Prony laws in modal coordinates; with ``identified``, Table 2.1's inherent damping on the
         tracked modes).
+    on_step : callable, optional
+        Called (no arguments) as each stage ends: the undamped LOS, then with ``damped`` the damped plant and its
+        LOS (a progress bar's ``advance``: :class:`cemsim.progress.Steps`).
 
     Returns
     -------
@@ -90,6 +94,8 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
     modes = solve_modes(structure) if modes is None else modes
     plant = plant_from_modes(modes, identified=identified)
     unit = _los_rms(plant, 1.0, filter_order)  # the RMS goes as the square root of the intensity
+    step = on_step if on_step is not None else (lambda: None)
+    step()
     if calibrated:
         key, target = CALIBRATION_TARGET
         intensity = (target / unit[key]) ** 2
@@ -102,7 +108,9 @@ def open_loop_rms(structure, damped=None, intensity=None, filter_order=4, identi
            "fitted_ratios": fitted_ratios(structure)}
     if damped:
         dplant = damped_plant(structure, layout=damped, inherent=identified, undamped_modes=modes, form=form)
+        step()
         drms = _los_rms(dplant, intensity, filter_order)
+        step()
         out["damped"] = {"layout": damped, "form": form, "rms_arcsec": drms,
                          "ratio_to_table_4_17": {k: drms[k] / TABLE_4_17["predicted_damped"][k] for k in KEYS},
                          "reduction": {k: 1.0 - drms[k] / rms[k] for k in KEYS}}

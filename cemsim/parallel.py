@@ -47,20 +47,23 @@ def evaluate_cases(func, cases, *, shared=(), extra=(), client=None, progress=Tr
     (list, str)
         The results in the order of ``cases`` and ``"serial"`` or the scheduler's address.
     """
+    from cemsim.progress import progress_bar
+
     cases = list(cases)
     if client is None:
-        from tqdm import tqdm
-
-        return [func(*shared, c, *extra) for c in tqdm(cases, desc=desc, unit=unit, disable=not progress,
-                                                       leave=False)], "serial"
+        with progress_bar(len(cases), desc, unit, progress) as bar:
+            results = []
+            for c in cases:
+                results.append(func(*shared, c, *extra))
+                bar.update(1)
+        return results, "serial"
     n = len(cases)
     scattered = client.scatter(list(shared), broadcast=True) if shared else []
     futures = client.map(func, *[[s] * n for s in scattered], cases, *[[e] * n for e in extra], pure=False)
     if progress:  # a tqdm bar on stderr (dask's own progress bar writes to stdout, which --json keeps clean)
         from distributed import as_completed
-        from tqdm import tqdm
 
-        with tqdm(total=n, desc=desc, unit=unit, leave=False) as bar:
+        with progress_bar(n, desc, unit) as bar:
             for _ in as_completed(futures):
                 bar.update(1)
     return client.gather(futures), str(client.scheduler.address)

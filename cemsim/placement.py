@@ -571,9 +571,9 @@ def _optimize(structure, objective, modes, required, budget, type_budget, proper
         order = np.argsort(-s)[:k]
         return [opts[i] for i in order if s[i] > 0]
 
-    from tqdm import tqdm
+    from cemsim.progress import progress_bar
 
-    bar = tqdm(desc="placement", unit="layout", disable=not progress, leave=False)
+    bar = progress_bar(None, "placement", "layout", progress)  # a greedy search: no total known in advance
     history = []
     chosen = []
     current = evaluate([chosen])[0]

@@ -12,7 +12,6 @@ import json
 import math
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
@@ -44,15 +43,15 @@ def _fmt(x, spec=".4g"):
 
 
 class _Steps:
-    """Progress on stderr, one line a step (tqdm when it is there)."""
+    """Progress on stderr, a bar of the steps (drawn as :func:`cemsim.progress.progress_enabled` says)."""
 
     def __init__(self, total, enabled):
         self.bar = None
         self._running = False
         if enabled:
-            from tqdm import tqdm
+            from cemsim.progress import progress_bar
 
-            self.bar = tqdm(total=total, desc="reproduce", unit="step", file=sys.stderr, leave=False)
+            self.bar = progress_bar(total, "reproduce", "step")
 
     def step(self, text):
         """Start the step ``text`` (the previous one is done)."""

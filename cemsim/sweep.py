@@ -51,7 +51,6 @@ import json
 import math
 import re
 import sqlite3
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -835,8 +834,7 @@ def run_sweep(spec, out, *, client=None, progress=True, limit=None):
     -------
     SweepRun
     """
-    from tqdm import tqdm
-
+    from cemsim.progress import progress_bar
     from cemsim.structure import load_model
 
     spec = load_sweep_spec(spec) if not isinstance(spec, SweepSpec) else spec
@@ -851,8 +849,7 @@ def run_sweep(spec, out, *, client=None, progress=True, limit=None):
             pending = pending[:max(0, int(limit))]
         t0 = time.perf_counter()
         failed = lost = 0
-        bar = tqdm(total=len(cases), initial=skipped, desc=f"sweep {spec.name}", unit="case", file=sys.stderr,
-                   disable=not progress, leave=False)
+        bar = progress_bar(len(cases), f"sweep {spec.name}", "case", progress, initial=skipped)
         backend = "serial" if client is None else str(client.scheduler.address)
         if pending:
             base = _Base(spec)

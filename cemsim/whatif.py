@@ -164,7 +164,7 @@ class WhatIfResult:
         return "\n".join(lines)
 
 
-def sweep(structure, cases, *, modes=None, intensity=None, client=None, progress=True):
+def sweep(structure, cases, *, modes=None, intensity=None, client=None, progress=True, baseline=None):
     """Evaluate what-if cases.
 
     Parameters
@@ -179,6 +179,9 @@ def sweep(structure, cases, *, modes=None, intensity=None, client=None, progress
         Evaluate the cases on this cluster (the structure and modes are scattered once); serial without.
     progress : bool
         A tqdm bar on stderr with the number of cases as total (serial or on the cluster).
+    baseline : dict, optional
+        :func:`cemsim.openloop.open_loop_rms` of the undamped plant (``modes``, ``intensity``) when the caller has
+        it (computed otherwise: the reductions are from it).
 
     Returns
     -------
@@ -191,7 +194,7 @@ def sweep(structure, cases, *, modes=None, intensity=None, client=None, progress
     if not cases:
         raise CemsimError("a what-if study needs at least one case")
     modes = solve_modes(structure) if modes is None else modes
-    ol = open_loop_rms(structure, modes=modes, intensity=intensity)
+    ol = open_loop_rms(structure, modes=modes, intensity=intensity) if baseline is None else baseline
     intensity = ol["disturbance_intensity"]
     results, backend = evaluate_cases(run_case, cases, shared=(structure, modes), extra=(intensity,), client=client,
                                       progress=progress, desc="what-if")

@@ -91,7 +91,8 @@ def _groups(text):
 
 def test_view_and_plot_help_say_which_options_apply_to_which_target():
     view = _groups(_help("view"))
-    assert view["options of both targets (view modes, view model)"] == ["--model", "--out", "--cables"]
+    assert view["options of both targets (view modes, view model)"] == ["--model", "--out", "--cables", "--live",
+                                                                        "--bind"]
     assert view["options of `view modes` only"] == ["--modes", "--scale", "--frames", "--fmax"]
     plot = _groups(_help("plot"))
     assert plot["options of every target (plot model, plot frf, plot sigma, plot mac)"] == ["--model", "--out"]

@@ -225,9 +225,9 @@ def auto_tune(spec, modes=None, structure=None, *, groups=DEFAULT_GROUPS, bounds
         history, cache = [], {}
         bar = None
         if progress:
-            from tqdm import tqdm
+            from cemsim.progress import progress_bar
 
-            bar = tqdm(total=max_evaluations, desc=f"auto-tune {spec.name}", unit="design", leave=False)
+            bar = progress_bar(max_evaluations, f"auto-tune {spec.name}", "design")
 
         def check(x):
             key = tuple(np.round(x, 10))
