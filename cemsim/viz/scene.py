@@ -11,8 +11,10 @@ they are used, so the rest of cemsim never loads them.
   ``xyz + sin(2 pi k / n_frames) * scale * phi`` is ONE ``LineSegments`` object and a visibility track shows one
   frame at a time. The page replays the drawing commands in call order, so that the animation is loaded after
   the objects it targets (meshcat 0.3.2's ``static_html`` emits them in the wrong order; see
-  ``/work/shared/notes/viz-and-logging.md``).
-- :func:`live_view`: the same drawing in a live ``meshcat.Visualizer`` (starts meshcat's local server).
+  ``/work/shared/notes/viz-and-logging.md``). It opens on a 3/4 view of the first mode fitted to the window
+  (:func:`fit_camera`; its script refits for the window it is shown in) and has a mode picker (one mode or all).
+- :func:`live_view`: the same drawing in a live ``meshcat.Visualizer`` served on 127.0.0.1 only
+  (:mod:`cemsim.viz.meshcat_server`), its camera fitted for a 4:3 window.
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COMPONENT_COLOURS", "ModeShapeFrames", "check_scene_path", "export_glb", "live_view",
-           "mode_shape_frames", "mode_shape_html", "truss_mesh"]
+__all__ = ["COMPONENT_COLOURS", "ModeShapeFrames", "best_columns", "block_offsets", "check_scene_path", "export_glb",
+           "fit_camera", "live_view", "mode_shape_frames", "mode_shape_html", "truss_mesh", "view_direction"]
 
 IN = 0.0254  # m
 
@@ -945,8 +947,9 @@ def live_view(structure, modes=None, mode_numbers=(), *, scale=None, n_frames=24
     Starts a meshcat server that listens on 127.0.0.1 only (:mod:`cemsim.viz.meshcat_server`: zmq on
     tcp://127.0.0.1:6000, the page on http://127.0.0.1:7000/static/, the next free ports if busy; meshcat's own
     server would serve the page on every interface). ``vis.window.server_proc`` is the server process (terminated
-    at exit). With modes, the drawing is the one of :func:`mode_shape_html`; without, the mesh of
-    :func:`truss_mesh`.
+    at exit). With modes, the drawing is the one of :func:`mode_shape_html` (every mode shown, in the grid of
+    :func:`best_columns`); without, the mesh of :func:`truss_mesh`; both under the 3/4 camera of
+    :func:`fit_camera`, for a 4:3 window (the live page cannot refit itself). ``open`` opens a browser on it.
     """
     import atexit
     import contextlib
