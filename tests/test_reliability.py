@@ -650,6 +650,7 @@ def test_a_cut_recording_returns_its_complete_chunks(tmp_path):
         part = read_mcap(cut)
     rec = part.recovery
     assert not rec["complete"] and 0 < rec["bytes_lost"] < 64 * 1024 + 4096  # at most the chunk being cut
+    assert part.start_time_ns == whole.start_time_ns is not None  # the metadata record precedes the messages
     assert rec["messages"] == sum(len(ch["time_s"]) for ch in part.channels.values()) > 0
     for topic, ch in part.channels.items():  # every recovered message is the one written, a prefix in time
         n = len(ch["time_s"])
