@@ -499,6 +499,28 @@ def test_names_that_make_no_protobuf_message_are_refused_before_writing(tmp_path
         recording.write_mcap(path, h, encoding="xml")
 
 
+def test_a_recording_cemsim_did_not_write_is_refused_in_one_line(tmp_path):
+    from mcap.writer import Writer
+
+    from cemsim.errors import CemsimError
+
+    path = tmp_path / "ros.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        channel = writer.register_channel("/chatter", "cdr", writer.register_schema("std_msgs/String", "ros2msg",
+                                                                                    b"string data"))
+        writer.add_message(channel, 1, b"\x00\x01\x00\x00hi", 1)
+        los = writer.register_channel("/cem/los", "protobuf", writer.register_schema("cemsim.LineOfSight", "protobuf",
+                                                                                     b"not a descriptor set"))
+        writer.add_message(los, 2, b"\x08\x01", 2)
+        writer.finish()
+    with pytest.raises(CemsimError, match=r"ros\.mcap: /chatter: messages encoded as 'cdr' \(schema 'ros2msg'\)"):
+        recording.read_mcap(path)
+    with pytest.raises(CemsimError, match=r"ros\.mcap: a message on /cem/los is not one cemsim wrote \(DecodeError"):
+        recording.read_mcap(path, topics=["/cem/los"])
+
+
 def test_an_absurd_magnification_is_refused_before_anything_is_written(cem_structure, cem_modes, tmp_path):
     from cemsim.errors import CemsimError
 

@@ -901,7 +901,7 @@ def _start_time(meta):
         return None
 
 
-def _decoder(schema, channel):
+def _decoder(schema, channel, path):
     """A function bytes -> message for a channel: ``json.loads`` or the protobuf class of its schema
     (``mcap-protobuf-support``'s decoder factory)."""
     from cemsim.errors import CemsimError
@@ -914,7 +914,7 @@ def _decoder(schema, channel):
         decode = DecoderFactory().decoder_for("protobuf", schema)
         if decode is not None:
             return decode
-    raise CemsimError(f"{channel.topic}: messages encoded as {channel.message_encoding!r} "
+    raise CemsimError(f"{path}: {channel.topic}: messages encoded as {channel.message_encoding!r} "
                       f"(schema {schema.encoding if schema else None!r}): cemsim reads protobuf and json")
 
 
@@ -960,7 +960,7 @@ def read_mcap(path, topics=None):
             topic = channel.topic
             decode = decoders.get(channel.id)
             if decode is None:
-                decode = decoders[channel.id] = _decoder(schema, channel)
+                decode = decoders[channel.id] = _decoder(schema, channel, path)
                 schemas[topic] = _schema_of(schema)
                 units[topic] = channel.metadata.get("units")
                 encodings[topic] = channel.message_encoding
