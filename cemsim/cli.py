@@ -281,6 +281,12 @@ def _build_parser():
                       help="output: modes .html (animated) or .glb (peaks), model .glb (default modes.html / "
                            "model.glb)")
     both.add_argument("--cables", action="store_true", help="also draw the suspension cables")
+    both.add_argument("--live", action="store_true",
+                      help="serve the drawing in a live meshcat viewer on 127.0.0.1 (prints its address) until "
+                           "Ctrl-C, instead of writing --out")
+    both.add_argument("--bind", default=None, metavar="ADDRESS",
+                      help="with --live: the address to listen on; only 127.0.0.1 (or localhost) is accepted: the "
+                           "viewer has no authentication (from another machine: ssh -L 7000:127.0.0.1:7000 HOST)")
     only = p.add_argument_group("options of `view modes` only")
     only.add_argument("--modes", default=None, metavar="N,N,...",
                       help="mode numbers as `cemsim modes` lists them (default 7,8,9: the first elastic modes)")
@@ -305,6 +311,9 @@ def _build_parser():
                    help="rate of the deformed-truss channel /cem/truss (Hz; default 30, 0 leaves it out)")
     p.add_argument("--magnification", type=_positive_float, default=None, metavar="X",
                    help="factor on the truss displacements drawn (default: peak 5 %% of the model length)")
+    p.add_argument("--encoding", choices=["protobuf", "json"], default="protobuf",
+                   help="message encoding: protobuf (default; Foxglove's official foxglove.SceneUpdate schema and a "
+                        "protobuf message per numeric channel) or json (JSON schemas)")
 
     p = sub.add_parser("export", help="write a model for other tools: NASTRAN bulk data (.bdf) or a universal file "
                                       "(.uff: nodes, trace lines, mode shapes)")
@@ -797,13 +806,39 @@ def _plant(args):
         check_writable(args.save)
     elif args.units != "report":
         raise CemsimError("--units sets the units of the matrices --save writes: give --save FILE")
-    structure = build_structure(args.model)
-    if args.damped is not None and args.form == "adf":
-        plant = damped_plant(structure, args.damped, inherent=args.ids, form="adf")
-    elif args.damped is not None:
-        plant = damped_plant(structure, args.damped, identified=args.ids)
+    from cemsim.progress import Steps
+
+    if args.damped is None:
+        names = ["model", "modes", "plant"]
+    elif args.form == "adf":
+        names = ["model"] + (["undamped modes"] if args.ids else []) + ["ADF plant"]
     else:
-        plant = plant_from_modes(solve_modes(structure), identified=args.ids)
+        names = ["model", "banded MSE"] + (["undamped modes"] if args.ids else []) + ["plant"]
+    steps = Steps("plant", names, enabled=not args.json)
+    structure = build_structure(args.model)
+    steps.advance()
+    if args.damped is not None and args.form == "adf":
+        modes = None
+        if args.ids:
+            modes = solve_modes(structure)
+            steps.advance()
+        plant = damped_plant(structure, args.damped, inherent=args.ids, form="adf", undamped_modes=modes)
+    elif args.damped is not None:
+        from cemsim.plant.build import damped_modal_data
+
+        modal_data = damped_modal_data(structure, args.damped)  # what damped_plant computes first
+        steps.advance()
+        modes = None
+        if args.ids:
+            modes = solve_modes(structure)
+            steps.advance()
+        plant = damped_plant(structure, args.damped, identified=args.ids, modal_data=modal_data,
+                             undamped_modes=modes)
+    else:
+        modes = solve_modes(structure)
+        steps.advance()
+        plant = plant_from_modes(modes, identified=args.ids)
+    steps.advance()
     summary = plant.summary()
     if args.save:
         from cemsim.plant.saved import save_plant
@@ -837,11 +872,20 @@ def _plant(args):
 
 
 def _openloop(args):
+    from cemsim.modal import solve_modes
     from cemsim.openloop import KEYS, TABLE_3_1, TABLE_4_17, open_loop_rms
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
 
-    result = open_loop_rms(build_structure(args.model), damped=args.damped, intensity=args.intensity,
-                           form=args.form)
+    steps = Steps("openloop", ["model", "modes", "undamped LOS"] + (
+        [f"damped plant ({args.form})", "damped LOS"] if args.damped else []), enabled=not args.json)
+    structure = build_structure(args.model)
+    steps.advance()
+    modes = solve_modes(structure)
+    steps.advance()
+    result = open_loop_rms(structure, damped=args.damped, intensity=args.intensity, form=args.form, modes=modes,
+                           on_step=steps.advance)
+    steps.close()
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -1177,10 +1221,22 @@ def _whatif(args):
         cases = whatif.loss_factor_cases(scales, layout)
     else:
         cases = whatif.group_cases(layout)
+    from cemsim.openloop import open_loop_rms
+    from cemsim.progress import Steps
+
+    cluster = bool(args.workers)
+    steps = Steps("whatif", ["model", "modes", "undamped LOS"] + ([f"dask cluster ({args.workers} workers)"]
+                                                                  if cluster else []), enabled=not args.json)
     structure = build_structure(args.model)
+    steps.advance()
     modes = solve_modes(structure)
+    steps.advance()
+    baseline = open_loop_rms(structure, modes=modes)
+    steps.advance()
     with _dask_client(args) as client:
-        result = whatif.sweep(structure, cases, modes=modes, client=client, progress=not args.json)
+        steps.close()  # the cluster is up: the sweep's own bar follows
+        result = whatif.sweep(structure, cases, modes=modes, client=client, progress=not args.json,
+                              baseline=baseline)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
         return 0
@@ -1203,7 +1259,13 @@ def _sensitivity(args):
     if args.parameters is not None:
         names = _comma_items(args.parameters, "--parameters", "parameter names",
                              "node_mass,gimbal_mass")
+    from cemsim.progress import Steps
+
+    # the models are built in the sweep (one a case, its bar); before it, only a local cluster takes long to start
+    steps = Steps("sensitivity", [f"dask cluster ({args.workers} workers)"],
+                  enabled=bool(args.workers) and not args.json)
     with _dask_client(args) as client:
+        steps.close()
         result = parameter_sensitivity(args.model, names, step=args.step, controller=args.controller, client=client,
                                        progress=not args.json)
     a14 = result.controller == "h2-a1.4"
@@ -1241,8 +1303,22 @@ def _mode_list(text):
 def _view(args):
     from cemsim.viz.scene import check_scene_path
 
+    if args.bind is not None and not args.live:
+        raise CemsimError("--bind is the address of the live viewer: give --live too")
+    if args.live:
+        from cemsim.viz.meshcat_server import LOOPBACK
+
+        if args.out is not None:
+            raise CemsimError("--live serves the drawing in a browser, --out writes it to a file: give one of them")
+        if args.bind not in (None, LOOPBACK, "localhost"):
+            raise CemsimError(f"--bind {args.bind}: the live viewer listens on {LOOPBACK} only (it has no "
+                              f"authentication); to look from another machine, forward the port: "
+                              f"ssh -L 7000:{LOOPBACK}:7000 HOST")
     out = args.out or ("modes.html" if args.what == "modes" else "model.glb")
-    suffix = check_scene_path(out)  # before the (slow) model
+    if args.live:  # the live viewer draws what the page (modes) or the mesh (model) would hold
+        suffix = ".html" if args.what == "modes" else ".glb"
+    else:
+        suffix = check_scene_path(out)  # before the (slow) model
     if args.what == "model" and suffix != ".glb":
         raise CemsimError(f"{out}: `view model` writes a .glb mesh; animated mode shapes: `view modes --out FILE.html`")
     if args.what == "model":
@@ -1260,30 +1336,72 @@ def _view(args):
 
     if not 4 <= args.frames <= MAX_FRAMES or args.frames % 4:
         raise CemsimError(f"--frames must be a multiple of 4 from 4 to {MAX_FRAMES}, got {args.frames}")
+    from cemsim.progress import Steps
     from cemsim.structure import build_structure
     from cemsim.viz.scene import export_glb, mode_shape_html
 
+    drawing = "live viewer" if args.live else ("page" if suffix == ".html" else "mesh")
+    steps = Steps(f"view {args.what}", ["model"] + (["modes"] if args.what == "modes" else []) + [drawing])
     structure = build_structure(args.model, cross_check=False)
+    steps.advance()
+    if args.what == "model" and args.live:
+        return _view_live(args, structure, steps=steps)
     if args.what == "model":
-        print(f"wrote {export_glb(structure, out, cables=args.cables)}")
+        path = export_glb(structure, out, cables=args.cables)
+        steps.advance()
+        print(f"wrote {path}")
         return 0
     from cemsim.modal import solve_modes
 
     modes = solve_modes(structure, fmax=args.fmax)
+    steps.advance()
     if max(numbers) > len(modes):
         raise CemsimError(f"mode {max(numbers)} does not exist below {args.fmax:g} Hz (--fmax): the modes are "
                           f"1..{len(modes)}")
+    if args.live:
+        return _view_live(args, structure, modes, numbers, steps=steps)
     if suffix == ".glb":
         path = export_glb(structure, out, modes=modes, mode_numbers=numbers, scale=args.scale, cables=args.cables)
+        steps.advance()
         print(f"wrote {path}: the model and modes {', '.join(map(str, numbers))} at their peak (meshes "
               f"'model', {', '.join(f'mode_{n}' for n in numbers)})")
         return 0
     path, frames = mode_shape_html(structure, modes, numbers, out, scale=args.scale, n_frames=args.frames,
                                    cables=args.cables)
+    steps.advance()
     for f in frames:
         print(f"mode {f.mode_number:>3}: {f.freq_hz:7.3f} Hz  {f.description}  (scale {f.scale:.4g} m sqrt(kg))")
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB, offline)")
     return 0
+
+
+def _view_live(args, structure, modes=None, numbers=(), steps=None):
+    """Serve the drawing in a live meshcat viewer (127.0.0.1 only) until Ctrl-C or SIGTERM."""
+    import time
+
+    from cemsim.viz.scene import live_view
+
+    args.interrupt_note = ": the live viewer was shut down"
+    vis = live_view(structure, modes, numbers, scale=args.scale, n_frames=args.frames, cables=args.cables,
+                    open=False)
+    if steps is not None:
+        steps.advance()
+    server = vis.window.server_proc
+    try:
+        what = f"modes {', '.join(map(str, numbers))}" if numbers else "the model"
+        print(f"serving {structure.name}, {what}, at {vis.url()} (listening on 127.0.0.1 only); Ctrl-C stops",
+              flush=True)
+        while server.poll() is None:
+            time.sleep(0.25)
+        raise CemsimError(f"the meshcat server stopped (exit status {server.returncode})")
+    finally:
+        if server.poll() is None:
+            server.terminate()
+            try:
+                server.wait(timeout=10)
+            except Exception:  # noqa: BLE001 - it must not outlive the command
+                server.kill()
+                server.wait()
 
 
 def _record(args):
@@ -1306,7 +1424,7 @@ def _record(args):
         mode_shapes = damped_modal_data(structure, controller.layout)[2][:, np.asarray(plant.mode_numbers) - 1]
     r = random_test(plant, controller, intensity, duration_s=args.duration, seed=args.seed, keep_history=True)
     written = write_mcap(args.out, r, structure, modes, mode_shapes=mode_shapes, scene_rate_hz=args.scene_rate,
-                         magnification=args.magnification,
+                         magnification=args.magnification, encoding=args.encoding,
                          metadata={"model": structure.name, "plant": plant.source})
     print(f"Random test of {controller.name}: {r.duration_s:g} s at {controller.sample_rate_hz:g} Hz "
           f"(after {r.settle_s:g} s), seed {r.seed}; "
@@ -1314,8 +1432,16 @@ def _record(args):
     for topic, info in written["topics"].items():
         extra = f", x{info['magnification']:.4g} magnified" if "magnification" in info else ""
         print(f"  {topic:<24} {info['messages']:>7} messages  {info['units']}{extra}")
-    print(f"wrote {written['path']} ({written['bytes'] / 1e6:.1f} MB, zstd)")
+    print(f"wrote {written['path']} ({written['bytes'] / 1e6:.1f} MB, zstd, {written['encoding']}; log times from "
+          f"the start {_utc(written['start_time_ns'])})")
     return 0
+
+
+def _utc(ns):
+    """A wall-clock time (ns since the Unix epoch) as ISO 8601 UTC to the millisecond."""
+    import time
+
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(ns // 1_000_000_000)) + f".{ns // 1_000_000 % 1000:03d}Z"
 
 
 def _stations(args):
@@ -1610,8 +1736,8 @@ def main(argv=None):
         except KeyboardInterrupt as exc:  # SIGINT, or SIGTERM as cemsim.errors.Interrupted
             _close_progress_bars()
             name = getattr(exc, "signal_name", "SIGINT")
-            print(f"cemsim: {args.command} stopped by {name}: files it was writing were not replaced",
-                  file=sys.stderr)
+            note = getattr(args, "interrupt_note", ": files it was writing were not replaced")
+            print(f"cemsim: {args.command} stopped by {name}{note}", file=sys.stderr)
             return getattr(exc, "exit_status", 130)
         except BrokenPipeError:  # pragma: no cover - e.g. piped into head
             return 0
